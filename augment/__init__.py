@@ -1,0 +1,1 @@
+"""augment: speed change and time-warp, filtering, stereo overlap calibration (`dpl augment`)."""

@@ -1,0 +1,1 @@
+"""dpl_data: the dataset layer (schema, episode files, manifest, conversion, root CLI)."""

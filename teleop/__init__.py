@@ -1,0 +1,1 @@
+"""teleop: MuJoCo scenes of the three papers, scripted experts, devices, the recorder."""

@@ -1,0 +1,308 @@
+"""The scene protocol every task shares: reset, command, advance, observe, success, expert.
+
+Physics time belongs to the scene (its MJCF timestep); the command rate and the
+camera frame rate belong to the run: a caller alternates `command()` and
+`advance(1 / rate)` and calls `observe()` whenever its camera ticks.
+
+Observations are dicts keyed by the episode stream names of DESIGN.md
+(`obs/joints`, `obs/gripper`, `obs/ee_pos`, `obs/images/<camera>`, ...), so a
+recorder can hand them to `EpisodeWriter` unchanged.
+"""
+
+from __future__ import annotations
+
+import json
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import mujoco
+import numpy as np
+
+from dpl_data.errors import SceneError
+
+PERTURBATIONS = ("move_object", "background", "lighting", "visual_noise", "obstacle")
+
+
+@dataclass(frozen=True)
+class Command:
+    """One command for the robot; a device fills whichever parts it produces.
+
+    joints: (J,) target joint positions [rad], gripper excluded.
+    ee_pos: (3,) target end-effector position [m], world frame.
+    gripper: 0 = open, 1 = closed.
+    """
+
+    joints: np.ndarray | None = None
+    ee_pos: np.ndarray | None = None
+    gripper: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("joints", "ee_pos"):
+            value = getattr(self, name)
+            if value is not None:
+                array = np.asarray(value, dtype=np.float64).reshape(-1)
+                if not np.all(np.isfinite(array)):
+                    raise SceneError(f"command {name} holds NaN or Inf: {array}")
+                object.__setattr__(self, name, array)
+        if self.gripper is not None:
+            if not np.isfinite(self.gripper) or not 0.0 <= float(self.gripper) <= 1.0:
+                raise SceneError(f"command gripper must lie in [0, 1], got {self.gripper}")
+            object.__setattr__(self, "gripper", float(self.gripper))
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A named MJCF camera: rendered at `render` (H, W), stored at `store` (H, W)."""
+
+    name: str
+    render: tuple[int, int]
+    store: tuple[int, int]
+
+
+class Expert(ABC):
+    """A scripted demonstrator: slow, careful, with small seeded variation between trials.
+
+    `act` is called once per command step, in order, starting right after
+    `Scene.reset`; the expert may read the scene's true state (it is a script).
+    """
+
+    rate_hz: float
+    steps: int
+
+    @abstractmethod
+    def act(self, obs: Mapping[str, np.ndarray]) -> Command:
+        """The command for the current step."""
+
+
+@dataclass
+class _VisualState:
+    noise_std: float = 0.0
+    noise_rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+
+
+class Scene(ABC):
+    """Base of the task scenes: owns the MuJoCo model, data, renderers and perturbations.
+
+    Subclasses build the model, set the class attributes below and implement
+    `_reset_state`, `_apply_command`, `_observe_state`, `success` and `expert`.
+    Hook `_before_step(t)` drives kinematic objects (a moving hanger, a human arm).
+    """
+
+    name: str = ""
+    joint_names: tuple[str, ...] = ()
+    positions: Mapping[str, float] = {}  # label -> value [m]
+    default_rate_hz: float = 10.0
+    backdrop_geoms: tuple[str, ...] = ("backdrop",)
+
+    def __init__(self, model: mujoco.MjModel, cameras: tuple[CameraSpec, ...]) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.cameras = {spec.name: spec for spec in cameras}
+        for spec in cameras:
+            if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, spec.name) < 0:
+                raise SceneError(f"{self.name}: camera {spec.name!r} is not in the model")
+        model.light_castshadow[:] = 0  # shadows off: cheaper, and what DESIGN.md fixes
+        height = max(spec.render[0] for spec in cameras) if cameras else 1
+        width = max(spec.render[1] for spec in cameras) if cameras else 1
+        model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._visual = _VisualState()
+        self._light_diffuse = model.light_diffuse.copy()
+        self._light_ambient = model.light_ambient.copy()
+        self._geom_rgba = model.geom_rgba.copy()
+        self.position_label = ""
+        self.position_value = 0.0
+        self.seed = 0
+        self.rng = np.random.default_rng(0)
+        self._perturbers: dict[str, Callable[..., None]] = {
+            "background": self.set_background,
+            "lighting": self.set_lighting,
+            "visual_noise": self.set_visual_noise,
+            "move_object": self.move_object,
+            "obstacle": self.add_obstacle,
+        }
+
+    # --- the protocol -------------------------------------------------------------
+
+    def reset(self, position: str | float = "C", seed: int = 0) -> dict[str, np.ndarray]:
+        """Start a trial at a labelled position (A–E) or a free value [m]; returns the first obs."""
+        self.position_label, self.position_value = self.resolve_position(position)
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        mujoco.mj_resetData(self.model, self.data)
+        self.model.light_diffuse[:] = self._light_diffuse
+        self.model.light_ambient[:] = self._light_ambient
+        self.model.geom_rgba[:] = self._geom_rgba
+        self._visual = _VisualState()
+        self._reset_state(self.position_value, self.rng)
+        mujoco.mj_forward(self.model, self.data)
+        return self.observe(images=True)
+
+    def command(self, action: Command) -> None:
+        """Set the command the robot follows until the next one."""
+        if not isinstance(action, Command):
+            raise SceneError(f"{self.name}: command() takes a Command, got {type(action).__name__}")
+        self._apply_command(action)
+
+    def advance(self, seconds: float) -> None:
+        """Simulate `seconds` of physics (rounded to whole physics steps)."""
+        if seconds < 0:
+            raise SceneError(f"{self.name}: advance() needs seconds >= 0, got {seconds}")
+        steps = int(round(seconds / self.model.opt.timestep))
+        for _ in range(steps):
+            self._before_step(self.data.time)
+            mujoco.mj_step(self.model, self.data)
+
+    @property
+    def time(self) -> float:
+        """Physics time since reset [s]."""
+        return float(self.data.time)
+
+    def observe(self, images: bool = True) -> dict[str, np.ndarray]:
+        """Streams keyed by episode names; images only when asked (rendering costs)."""
+        obs = {key: np.asarray(value, dtype=np.float32) for key, value in self._observe_state().items()}
+        if images:
+            for camera in self.cameras:
+                obs[f"obs/images/{camera}"] = self.render(camera)
+        return obs
+
+    @abstractmethod
+    def success(self) -> bool:
+        """Whether the task is done by the paper's criterion."""
+
+    @abstractmethod
+    def expert(self) -> Expert:
+        """A scripted demonstrator for the trial set up by the last `reset`."""
+
+    # --- rendering ----------------------------------------------------------------
+
+    def render(self, camera: str) -> np.ndarray:
+        """RGB uint8 (H, W, 3) at the camera's stored size, with visual noise if set."""
+        spec = self.cameras.get(camera)
+        if spec is None:
+            raise SceneError(f"{self.name}: no camera {camera!r}; cameras: {', '.join(self.cameras)}")
+        renderer = self._renderers.get(spec.render)
+        if renderer is None:
+            renderer = mujoco.Renderer(self.model, *spec.render)
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+            self._renderers[spec.render] = renderer
+        renderer.update_scene(self.data, camera=camera)
+        image = renderer.render()
+        if spec.store != spec.render:
+            image = cv2.resize(image, (spec.store[1], spec.store[0]), interpolation=cv2.INTER_AREA)
+        if self._visual.noise_std > 0:
+            noise = self._visual.noise_rng.normal(0.0, self._visual.noise_std, image.shape)
+            image = np.clip(image.astype(np.float32) + noise, 0, 255).astype(np.uint8)
+        return image
+
+    def camera_info(self, camera: str) -> dict[str, Any]:
+        """Intrinsics and extrinsics to store as image attributes: fovy [deg], pos [m], quat (wxyz)."""
+        cam_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if cam_id < 0:
+            raise SceneError(f"{self.name}: no camera {camera!r}; cameras: {', '.join(self.cameras)}")
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, self.data.cam_xmat[cam_id])
+        return {
+            "fovy": float(self.model.cam_fovy[cam_id]),
+            "pos": self.data.cam_xpos[cam_id].astype(float).tolist(),
+            "quat": quat.tolist(),
+        }
+
+    def close(self) -> None:
+        """Free the GL contexts."""
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
+
+    def __enter__(self) -> Scene:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- positions and parameters -------------------------------------------------
+
+    def resolve_position(self, position: str | float) -> tuple[str, float]:
+        """('C', 0.0) from 'C'; ('', 0.03) from 0.03 [m]."""
+        if isinstance(position, str):
+            if position not in self.positions:
+                raise SceneError(
+                    f"{self.name}: unknown position {position!r}; positions: {', '.join(self.positions)}"
+                )
+            return position, float(self.positions[position])
+        value = float(position)
+        if not np.isfinite(value):
+            raise SceneError(f"{self.name}: position must be finite, got {position}")
+        return "", value
+
+    def params(self) -> dict[str, Any]:
+        """The scene parameters needed to replay a trial (stored as the episode's `scene` attribute)."""
+        return {"name": self.name, "position": self.position_label, "position_value": self.position_value,
+                "seed": self.seed, "timestep": float(self.model.opt.timestep),
+                "cameras": {c: {"render": list(s.render), "store": list(s.store)} for c, s in self.cameras.items()}}
+
+    def params_json(self) -> str:
+        return json.dumps(self.params(), sort_keys=True)
+
+    # --- perturbations ------------------------------------------------------------
+
+    def perturb(self, kind: str, **params: Any) -> None:
+        """Apply a named perturbation: one of PERTURBATIONS."""
+        handler = self._perturbers.get(kind)
+        if handler is None:
+            raise SceneError(f"{self.name}: unknown perturbation {kind!r}; choose from {', '.join(PERTURBATIONS)}")
+        handler(**params)
+
+    def set_background(self, rgb: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        """Recolour the backdrop (black as in paper 000's robustness test)."""
+        rgb = np.asarray(rgb, dtype=np.float32)
+        if rgb.shape != (3,) or np.any(rgb < 0) or np.any(rgb > 1):
+            raise SceneError(f"{self.name}: background rgb must be 3 values in [0, 1], got {rgb.tolist()}")
+        for name in self.backdrop_geoms:
+            geom_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, name)
+            if geom_id < 0:
+                raise SceneError(f"{self.name}: backdrop geom {name!r} is not in the model")
+            self.model.geom_rgba[geom_id, :3] = rgb
+            self.model.geom_matid[geom_id] = -1
+
+    def set_lighting(self, scale: float = 0.5) -> None:
+        """Scale every light's diffuse and ambient colour (1 = as built)."""
+        if not np.isfinite(scale) or scale < 0:
+            raise SceneError(f"{self.name}: lighting scale must be >= 0, got {scale}")
+        self.model.light_diffuse[:] = np.clip(self._light_diffuse * scale, 0, 1)
+        self.model.light_ambient[:] = np.clip(self._light_ambient * scale, 0, 1)
+
+    def set_visual_noise(self, std: float = 10.0, seed: int | None = None) -> None:
+        """Gaussian pixel noise of `std` grey levels added to every rendered frame."""
+        if not np.isfinite(std) or std < 0:
+            raise SceneError(f"{self.name}: visual noise std must be >= 0, got {std}")
+        self._visual = _VisualState(std, np.random.default_rng(self.seed if seed is None else seed))
+
+    def move_object(self, **params: Any) -> None:
+        """Move the task object mid-episode (scene-specific parameters)."""
+        raise SceneError(f"{self.name}: move_object is not offered by this scene")
+
+    def add_obstacle(self, **params: Any) -> None:
+        """Put an obstacle into the workspace (scene-specific parameters)."""
+        raise SceneError(f"{self.name}: obstacle is not offered by this scene")
+
+    # --- what subclasses provide --------------------------------------------------
+
+    @abstractmethod
+    def _reset_state(self, position: float, rng: np.random.Generator) -> None:
+        """Place robot and objects for a trial at `position` [m]; `rng` gives trial variation."""
+
+    @abstractmethod
+    def _apply_command(self, action: Command) -> None:
+        """Turn a command into actuator targets (IK for ee_pos commands)."""
+
+    @abstractmethod
+    def _observe_state(self) -> dict[str, np.ndarray]:
+        """Numeric streams: obs/joints, obs/gripper, obs/ee_pos (and obs/human/* for handover)."""
+
+    def _before_step(self, t: float) -> None:
+        """Called before each physics step with the physics time [s]; default: nothing."""
