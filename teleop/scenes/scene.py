@@ -306,3 +306,4 @@ class Scene(ABC):
 
     def _before_step(self, t: float) -> None:
         """Called before each physics step with the physics time [s]; default: nothing."""
+        return None
