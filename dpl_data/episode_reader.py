@@ -1,0 +1,196 @@
+"""Reading episode files: checked on open, lazy for images.
+
+Opening checks the structure (format, attributes, stream names, dtypes, equal
+lengths) without reading the data; numeric streams are checked for NaN/Inf
+when loaded; images stay on disk until asked for, frame by frame or whole.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from dpl_data.errors import EpisodeFileError, SchemaError
+from dpl_data.schema import (
+    ATTRIBUTE_TYPES,
+    FORMAT_VERSION,
+    camera_of,
+    frame_shape_ok,
+    is_image,
+    normalize_attributes,
+    spec_for,
+    validate_stream,
+)
+
+
+@dataclass(frozen=True)
+class StreamInfo:
+    """What a stream holds, read from the file without loading it."""
+
+    name: str
+    shape: tuple[int, ...]  # per frame
+    dtype: np.dtype
+    names: list[str]
+    unit: str
+
+
+def _decode(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.ndarray):
+        return [_decode(v) for v in value.tolist()]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+class Episode:
+    """One open episode file. Use as a context manager, or call `close()`."""
+
+    def __init__(self, path: Path, file: h5py.File) -> None:
+        self.path = path
+        self._file = file
+        self.attrs = self._read_attrs()
+        self.streams = self._read_streams()
+        self.length = int(file["time"].shape[0])
+
+    def _read_attrs(self) -> dict[str, Any]:
+        raw = {key: _decode(value) for key, value in self._file.attrs.items()}
+        if raw.get("dpl_format") != FORMAT_VERSION:
+            found = raw.get("dpl_format", "none")
+            raise EpisodeFileError(f"{self.path}: not a dpl episode (dpl_format {found}, expected {FORMAT_VERSION})")
+        try:
+            return normalize_attributes({k: v for k, v in raw.items() if k in ATTRIBUTE_TYPES})
+        except SchemaError as exc:
+            raise EpisodeFileError(f"{self.path}: {exc}") from exc
+
+    def _read_streams(self) -> dict[str, StreamInfo]:
+        found: dict[str, h5py.Dataset] = {}
+
+        def visit(name: str, item: object) -> None:
+            if isinstance(item, h5py.Dataset):
+                found[name] = item
+
+        self._file.visititems(visit)
+        if "time" not in found:
+            raise EpisodeFileError(f"{self.path}: missing stream 'time'")
+        if not any(name.startswith("obs/") for name in found):
+            raise EpisodeFileError(f"{self.path}: missing streams: no obs/* stream")
+        time = found["time"]
+        if time.ndim != 1:
+            raise EpisodeFileError(f"{self.path}: time must be 1-D, got shape {time.shape}")
+        length = time.shape[0]
+        streams = {}
+        for name, dataset in found.items():
+            try:
+                spec = spec_for(name)
+            except SchemaError as exc:
+                raise EpisodeFileError(f"{self.path}: {exc}") from exc
+            if dataset.dtype != spec.dtype:
+                raise EpisodeFileError(f"{self.path}: {name}: dtype {dataset.dtype}, expected {spec.dtype}")
+            if dataset.ndim == 0:
+                raise EpisodeFileError(f"{self.path}: {name}: scalar, expected a stream of frames")
+            problem = frame_shape_ok(spec, tuple(dataset.shape[1:]))
+            if problem:
+                raise EpisodeFileError(f"{self.path}: {name}: {problem}")
+            if dataset.shape[0] != length:
+                raise EpisodeFileError(f"{self.path}: {name}: {dataset.shape[0]} frames, but time has {length}")
+            width = dataset.shape[-1] if dataset.ndim > 1 else 1
+            names = _decode(dataset.attrs.get("names", spec.default_names(width)))
+            streams[name] = StreamInfo(name, tuple(dataset.shape[1:]), dataset.dtype, list(names),
+                                       str(_decode(dataset.attrs.get("unit", spec.unit))))
+        return streams
+
+    # --- access -------------------------------------------------------------------
+
+    @property
+    def cameras(self) -> list[str]:
+        return sorted(camera_of(n) for n in self.streams if is_image(n))
+
+    @property
+    def numeric_streams(self) -> list[str]:
+        return sorted(n for n in self.streams if not is_image(n))
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.streams
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """A whole stream, loaded and checked (images too: prefer `frames()` for those)."""
+        if name not in self.streams:
+            raise EpisodeFileError(f"{self.path}: no stream {name!r}; streams: {', '.join(sorted(self.streams))}")
+        try:
+            array = self._file[name][()]
+        except OSError as exc:
+            raise EpisodeFileError(f"{self.path}: {name}: unreadable ({exc})") from exc
+        try:
+            validate_stream(name, array, self.length)
+        except SchemaError as exc:
+            raise EpisodeFileError(f"{self.path}: {exc}") from exc
+        return array
+
+    def frames(self, camera: str) -> h5py.Dataset:
+        """The lazy image stream of `camera`: index it (`[k]`, `[a:b]`) to read frames."""
+        name = f"obs/images/{camera}"
+        if name not in self.streams:
+            raise EpisodeFileError(f"{self.path}: no camera {camera!r}; cameras: {', '.join(self.cameras) or 'none'}")
+        return self._file[name]
+
+    def stream_attrs(self, name: str) -> dict[str, Any]:
+        """The HDF5 attributes of one stream (names, unit, camera fovy/pos/quat)."""
+        if name not in self.streams:
+            raise EpisodeFileError(f"{self.path}: no stream {name!r}")
+        return {key: _decode(value) for key, value in self._file[name].attrs.items()}
+
+    def numeric(self) -> dict[str, np.ndarray]:
+        """Every non-image stream, loaded."""
+        return {name: self[name] for name in self.numeric_streams}
+
+    def iter_frames(self) -> Iterator[dict[str, np.ndarray]]:
+        """Frame dicts (all streams, images included), one at a time."""
+        numeric = self.numeric()
+        images = {name: self._file[name] for name in self.streams if is_image(name)}
+        for i in range(self.length):
+            frame = {name: values[i] for name, values in numeric.items()}
+            frame.update({name: dataset[i] for name, dataset in images.items()})
+            yield frame
+
+    def size_bytes(self) -> int:
+        return os.path.getsize(self.path)
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> Episode:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def read_episode(path: str | os.PathLike[str], *, partial: bool = False) -> Episode:
+    """Open an episode file; `partial=True` opens a `.partial` left by a killed writer (SWMR read)."""
+    path = Path(path)
+    if not path.exists():
+        raise EpisodeFileError(f"{path}: no such file")
+    if path.is_dir():
+        raise EpisodeFileError(f"{path}: is a directory, expected an episode file")
+    try:
+        if partial:
+            file = h5py.File(path, "r", libver="latest", swmr=True)
+        else:
+            file = h5py.File(path, "r")
+    except OSError as exc:
+        reason = "still open for writing (a .partial? run dpl repair)" if "already open" in str(exc) else \
+            "not a readable HDF5 file (truncated or corrupt)"
+        raise EpisodeFileError(f"{path}: {reason}") from exc
+    try:
+        return Episode(path, file)
+    except BaseException:
+        file.close()
+        raise

@@ -1,0 +1,271 @@
+"""Crash-safe episode writing: frames go to a SWMR `.partial` file, `finish()` renames it.
+
+Why this shape: a recorder can be killed at any frame. HDF5's single-writer /
+multiple-reader mode keeps the file consistent on disk after every flush, so a
+killed writer leaves a `.partial` that `dpl repair` can still read; and since
+the finished name only appears through an atomic rename, a file called
+`episode_N.h5` is always complete.
+
+Frames are buffered and written in blocks (h5py costs ~0.3 ms per resize+write,
+so one frame at a time reaches only a few percent of `np.save`); a block is
+written when it holds `block_frames` frames or when `flush_interval_s` has
+passed since the last flush, whichever comes first.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import time as _time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from dpl_data.errors import EpisodeFileError, SchemaError
+from dpl_data.schema import coerce_frame, is_image, normalize_attributes, spec_for
+from dpl_data.storage_layout import layout_for
+
+PARTIAL_SUFFIX = ".partial"
+
+
+def partial_path(final: Path) -> Path:
+    """`episodes/.episode_000042.h5.partial` for `episodes/episode_000042.h5`."""
+    return final.with_name("." + final.name + PARTIAL_SUFFIX)
+
+
+def final_path(partial: Path) -> Path:
+    """Inverse of `partial_path`."""
+    name = partial.name
+    if not (name.startswith(".") and name.endswith(PARTIAL_SUFFIX)):
+        raise EpisodeFileError(f"{partial}: not a partial episode name (.NAME.h5.partial)")
+    return partial.with_name(name[1 : -len(PARTIAL_SUFFIX)])
+
+
+def now_iso() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def fsync_dir(path: Path) -> None:
+    """Make a rename in `path` durable."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class EpisodeWriter:
+    """Append frames to one episode; `finish()` makes it a finished episode file.
+
+    path: the final file name (`.../episode_000042.h5`); it must not exist yet.
+    attrs: root attributes (`task` and `rate_hz` required; see schema.ATTRIBUTE_TYPES).
+    names: per-stream dimension labels, e.g. {"obs/joints": ["shoulder", ...]}.
+    camera_info: per-camera attributes, e.g. {"left": {"fovy": 45, "pos": [...], "quat": [...]}}.
+    on_finish: called with the final path after the rename (the dataset adds it to its manifest).
+
+    The streams are fixed by the first frame; every later frame must carry the same ones.
+    Leaving a `with` block by an exception keeps the flushed `.partial` for `dpl repair`.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        attrs: Mapping[str, Any],
+        *,
+        names: Mapping[str, list[str]] | None = None,
+        camera_info: Mapping[str, Mapping[str, Any]] | None = None,
+        block_frames: int = 64,
+        flush_interval_s: float = 1.0,
+        on_finish: Callable[[Path], None] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.partial = partial_path(self.path)
+        attrs = dict(attrs)
+        attrs.setdefault("created", now_iso())
+        self.attrs = normalize_attributes(attrs)
+        self._names = {k: list(v) for k, v in (names or {}).items()}
+        for key in self._names:
+            spec_for(key)
+        self._camera_info = {k: dict(v) for k, v in (camera_info or {}).items()}
+        if block_frames < 1 or flush_interval_s <= 0:
+            raise SchemaError("block_frames must be >= 1 and flush_interval_s > 0")
+        self.block_frames = int(block_frames)
+        self.flush_interval_s = float(flush_interval_s)
+        self._on_finish = on_finish
+        if self.path.exists():
+            raise EpisodeFileError(f"{self.path}: already exists; finished episodes are never rewritten")
+        if not self.path.parent.is_dir():
+            raise EpisodeFileError(f"{self.path.parent}: no such directory")
+        try:
+            self._file: h5py.File | None = h5py.File(self.partial, "w-", libver="latest")
+        except (OSError, FileExistsError) as exc:
+            raise EpisodeFileError(f"{self.partial}: cannot create ({exc})") from exc
+        for key, value in self.attrs.items():
+            self._file.attrs[key] = value
+        self._streams: tuple[str, ...] | None = None
+        self._shapes: dict[str, tuple[int, ...]] = {}
+        self._buffer: dict[str, list[np.ndarray]] = {}
+        self._written = 0
+        self._last_time = -np.inf
+        self._last_flush = _time.monotonic()
+
+    # --- appending ----------------------------------------------------------------
+
+    @property
+    def flushed_frames(self) -> int:
+        """Frames on disk: what a reader (or `dpl repair` after a kill) can see."""
+        return self._written
+
+    @property
+    def frames(self) -> int:
+        """Frames appended so far (written or buffered)."""
+        return self._written + (len(self._buffer["time"]) if self._buffer else 0)
+
+    def append(self, frame: Mapping[str, Any], time: float | None = None) -> None:
+        """Add one frame: stream name -> value; `time` [s] here or as frame["time"].
+
+        A refused frame (NaN, wrong shape, missing stream) raises SchemaError and
+        changes nothing, so the caller may go on with the next frame.
+        """
+        if self._file is None:
+            raise EpisodeFileError(f"{self.partial}: writer already finished or discarded")
+        frame = dict(frame)
+        if time is not None:
+            frame["time"] = time
+        if "time" not in frame:
+            raise SchemaError("frame has no time: pass time= or a 'time' entry")
+        coerced = {name: coerce_frame(name, value) for name, value in frame.items()}
+        t = float(coerced["time"])
+        if not t > self._last_time:
+            raise SchemaError(f"time must increase: {t} after {self._last_time}")
+        if self._streams is None:
+            self._streams = tuple(sorted(coerced))
+            self._shapes = {name: tuple(v.shape) for name, v in coerced.items()}
+            self._buffer = {name: [] for name in self._streams}
+        elif set(coerced) != set(self._streams):
+            missing = sorted(set(self._streams) - set(coerced))
+            extra = sorted(set(coerced) - set(self._streams))
+            raise SchemaError(f"frame streams differ from the first frame: missing {missing}, extra {extra}")
+        for name, value in coerced.items():
+            if value.shape != self._shapes[name]:
+                raise SchemaError(f"{name}: frame shape {value.shape}, first frame had {self._shapes[name]}")
+        for name, value in coerced.items():
+            self._buffer[name].append(value)
+        self._last_time = t
+        if len(self._buffer["time"]) >= self.block_frames or self._flush_due():
+            self.flush()
+
+    def append_block(self, streams: Mapping[str, np.ndarray]) -> None:
+        """Add many frames at once: name -> (N, ...) arrays, with 'time' among them."""
+        if "time" not in streams:
+            raise SchemaError("block has no 'time' stream")
+        length = len(streams["time"])
+        for name, values in streams.items():
+            if len(values) != length:
+                raise SchemaError(f"{name}: {len(values)} frames, but time has {length}")
+        for i in range(length):
+            self.append({name: values[i] for name, values in streams.items()})
+
+    def _flush_due(self) -> bool:
+        return _time.monotonic() - self._last_flush >= self.flush_interval_s
+
+    def flush(self) -> None:
+        """Write the buffered frames as one block and flush the file (readers see them)."""
+        assert self._file is not None
+        count = len(self._buffer["time"]) if self._buffer else 0
+        if count:
+            if self._written == 0:
+                self._create_datasets()
+            start, stop = self._written, self._written + count
+            for name in self._streams or ():
+                dataset = self._file[name]
+                dataset.resize(stop, axis=0)
+                dataset[start:stop] = np.stack(self._buffer[name])
+                self._buffer[name].clear()
+            self._written = stop
+        self._file.flush()
+        self._last_flush = _time.monotonic()
+
+    def _create_datasets(self) -> None:
+        assert self._file is not None and self._streams is not None
+        for name in self._streams:
+            spec = spec_for(name)
+            shape = self._shapes[name]
+            chunks, compression = layout_for(spec, shape)
+            dataset = self._file.create_dataset(
+                name, shape=(0, *shape), maxshape=(None, *shape), dtype=spec.dtype,
+                chunks=chunks, compression=compression,
+            )
+            width = shape[-1] if shape else 1
+            dataset.attrs["unit"] = spec.unit
+            dataset.attrs["names"] = self._names.get(name, spec.default_names(width))
+            if is_image(name):
+                info = self._camera_info.get(name.rsplit("/", 1)[-1], {})
+                for key, value in info.items():
+                    dataset.attrs[key] = value if not isinstance(value, dict) else json.dumps(value)
+        # From here on the file is consistent on disk after every flush.
+        self._file.swmr_mode = True
+
+    # --- ending -------------------------------------------------------------------
+
+    def finish(self, success: bool | None = None, **attrs: Any) -> Path:
+        """Write what is left, fsync, rename atomically; returns the final path."""
+        if self._file is None:
+            raise EpisodeFileError(f"{self.partial}: writer already finished or discarded")
+        if self.frames == 0:
+            self.discard()
+            raise SchemaError(f"{self.path}: no frames appended; nothing written")
+        self.flush()
+        self._file.close()
+        self._file = None
+        final_attrs = dict(self.attrs)
+        if success is not None:
+            final_attrs["success"] = success
+        final_attrs.update(attrs)
+        final_attrs = normalize_attributes(final_attrs)
+        # SWMR forbids attribute changes, so the final attributes go in after it closed.
+        with h5py.File(self.partial, "r+", libver="latest") as f:
+            for key, value in final_attrs.items():
+                f.attrs[key] = value
+        fd = os.open(self.partial, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        try:
+            os.link(self.partial, self.path)  # fails rather than overwrite a finished episode
+        except FileExistsError as exc:
+            raise EpisodeFileError(f"{self.path}: appeared while writing; partial kept at {self.partial}") from exc
+        os.unlink(self.partial)
+        fsync_dir(self.path.parent)
+        if self._on_finish is not None:
+            self._on_finish(self.path)
+        return self.path
+
+    def discard(self) -> None:
+        """Drop the episode: close and delete the `.partial`."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        self.partial.unlink(missing_ok=True)
+
+    def close(self) -> None:
+        """Flush and close, keeping the `.partial` (for `dpl repair`)."""
+        if self._file is not None:
+            if self.frames:
+                self.flush()
+            self._file.close()
+            self._file = None
+
+    def __enter__(self) -> EpisodeWriter:
+        return self
+
+    def __exit__(self, exc_type: object, *rest: object) -> None:
+        if exc_type is not None:
+            self.close()
+        elif self._file is not None:
+            self.finish()

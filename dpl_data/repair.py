@@ -1,0 +1,151 @@
+"""`dpl repair`: salvage or drop the `.partial` a killed writer left, then rebuild the manifest.
+
+A SIGKILL can land anywhere in a block write, so the salvage trusts only what
+is consistent: the shortest stream, cut further to the prefix in which `time`
+strictly increases (unwritten frames read back as the fill value 0, and `time`
+is written last in each block), and in which every numeric value is finite.
+The salvaged frames become a new finished episode with `success=False` and
+`source=repair`; the partial is removed only after that episode is on disk.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from dpl_data.dataset import EPISODES, Dataset, episode_filename
+from dpl_data.episode_writer import PARTIAL_SUFFIX, EpisodeWriter, final_path
+from dpl_data.errors import DatasetError
+from dpl_data.schema import ATTRIBUTE_TYPES, is_image
+
+SALVAGE_SUFFIX = ".salvage"
+
+
+@dataclass
+class RepairReport:
+    """What `repair_dataset` did: salvaged (partial, episode, frames), dropped (partial, why)."""
+
+    salvaged: list[tuple[str, str, int]] = field(default_factory=list)
+    dropped: list[tuple[str, str]] = field(default_factory=list)
+    episodes: int = 0
+
+
+def _open_partial(path: Path) -> h5py.File | None:
+    for kwargs in ({"swmr": True, "libver": "latest"}, {}):
+        try:
+            return h5py.File(path, "r", **kwargs)
+        except OSError:
+            continue
+    return None
+
+
+def _consistent_prefix(file: h5py.File) -> tuple[int, dict[str, h5py.Dataset]]:
+    datasets: dict[str, h5py.Dataset] = {}
+    file.visititems(lambda name, item: datasets.__setitem__(name, item) if isinstance(item, h5py.Dataset) else None)
+    if "time" not in datasets:
+        return 0, datasets
+    length = min(d.shape[0] for d in datasets.values())
+    time = datasets["time"][:length]
+    increasing = np.flatnonzero(np.diff(time) <= 0)
+    if increasing.size:
+        length = int(increasing[0]) + 1
+    if length and not np.isfinite(time[0]):
+        return 0, datasets
+    for name, dataset in datasets.items():
+        if not is_image(name) and length:
+            values = dataset[:length]
+            bad = np.flatnonzero(~np.all(np.isfinite(values.reshape(length, -1)), axis=1))
+            if bad.size:
+                length = int(bad[0])
+    return length, datasets
+
+
+def salvage_partial(partial: Path, target: Path) -> int:
+    """Copy the consistent frames of `partial` into the finished episode `target`; returns frames."""
+    file = _open_partial(partial)
+    if file is None:
+        return 0
+    with file:
+        length, datasets = _consistent_prefix(file)
+        if length == 0:
+            return 0
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v.item() if isinstance(v, np.generic) else v)
+                 for k, v in file.attrs.items() if k in ATTRIBUTE_TYPES}
+        attrs.update(success=False, source="repair")
+        names = {n: [x.decode() if isinstance(x, bytes) else str(x) for x in d.attrs["names"]]
+                 for n, d in datasets.items() if "names" in d.attrs and n != "time"}
+        cameras = {}
+        for name, dataset in datasets.items():
+            if is_image(name):
+                info = {k: dataset.attrs[k] for k in ("fovy", "pos", "quat") if k in dataset.attrs}
+                cameras[name.rsplit("/", 1)[-1]] = {k: np.asarray(v).tolist() for k, v in info.items()}
+        writer = EpisodeWriter(target, attrs, names=names, camera_info=cameras, block_frames=256)
+        try:
+            step = 256
+            for start in range(0, length, step):
+                stop = min(start + step, length)
+                writer.append_block({name: dataset[start:stop] for name, dataset in datasets.items()})
+            writer.finish()
+        except BaseException:
+            writer.discard()
+            raise
+    return length
+
+
+def repair_dataset(root: str | os.PathLike[str], drop_partial: bool = False) -> RepairReport:
+    """Salvage (or with `drop_partial`, delete) every partial episode, then rebuild `dataset.json`."""
+    root = Path(root)
+    episodes_dir = root / EPISODES
+    if not episodes_dir.is_dir():
+        raise DatasetError(f"{root}: no {EPISODES}/ directory; not a dataset")
+    report = RepairReport()
+    # A partial being salvaged is renamed to .salvage first: the salvaged episode's own writer
+    # needs the .partial name, and a repair killed half-way is picked up by the next one.
+    salvaging = sorted(episodes_dir.glob(".*.h5" + SALVAGE_SUFFIX))
+    partials = sorted(episodes_dir.glob(".*.h5.partial")) + salvaging
+    for partial in partials:
+        label = str(partial.relative_to(root))
+        source_name = partial.name.removesuffix(SALVAGE_SUFFIX)
+        if source_name != partial.name:
+            source_name += PARTIAL_SUFFIX
+        final = final_path(partial.with_name(source_name))
+        if final.exists() and os.path.samefile(final, partial):
+            partial.unlink()  # killed between the rename's link and unlink: the episode is complete
+            report.dropped.append((label, "already finished"))
+            continue
+        if drop_partial:
+            partial.unlink()
+            report.dropped.append((label, "dropped on request"))
+            continue
+        work = partial if partial.name.endswith(SALVAGE_SUFFIX) else partial.with_name(
+            partial.name.removesuffix(PARTIAL_SUFFIX) + SALVAGE_SUFFIX)
+        os.replace(partial, work)
+        target = final if not final.exists() else episodes_dir / episode_filename(_next_free(episodes_dir))
+        frames = salvage_partial(work, target)
+        work.unlink()
+        if frames:
+            report.salvaged.append((label, str(target.relative_to(root)), frames))
+        else:
+            report.dropped.append((label, "no complete frames to salvage"))
+    old_manifest = root / "dataset.json"
+    task = rate = None
+    if old_manifest.is_file():
+        try:
+            old = json.loads(old_manifest.read_text())
+            task, rate = old.get("task"), old.get("rate_hz")
+        except (OSError, ValueError):
+            pass
+    dataset = Dataset.rebuild(root, task=task, rate_hz=rate)
+    report.episodes = len(dataset.manifest["episodes"])
+    return report
+
+
+def _next_free(episodes_dir: Path) -> int:
+    numbers = [int(p.name.split("_")[1].split(".")[0]) for p in episodes_dir.glob("episode_*.h5")]
+    numbers += [int(p.name.split("_")[1].split(".")[0]) for p in episodes_dir.glob(".episode_*.h5.*")]
+    return max(numbers, default=-1) + 1

@@ -1,0 +1,78 @@
+"""The dataset directory: manifest from the episode files, lock, splits, untrusted paths."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dpl_data.dataset import MANIFEST, Dataset
+from dpl_data.errors import DatasetError
+
+
+def test_finished_episodes_enter_the_manifest(synthetic_dataset):
+    entries = synthetic_dataset.episodes
+    assert [e["file"] for e in entries] == [f"episodes/episode_00000{i}.h5" for i in range(3)]
+    assert [e["position"] for e in entries] == ["A", "C", "E"]
+    assert all(e["length"] == 30 and e["success"] for e in entries)
+    streams = synthetic_dataset.manifest["streams"]
+    assert streams["obs/images/left"]["shape"] == [64, 64, 3]
+    assert streams["obs/joints"]["unit"] == "rad"
+
+
+def test_rebuild_reproduces_the_manifest_and_keeps_added_keys(synthetic_dataset):
+    synthetic_dataset.update(stereo={"overlap_columns": 41})
+    before = json.loads((synthetic_dataset.root / MANIFEST).read_text())
+    (synthetic_dataset.root / MANIFEST).write_text("{ truncated")
+    rebuilt = Dataset.rebuild(synthetic_dataset.root)
+    assert rebuilt.manifest["episodes"] == before["episodes"]
+    assert rebuilt.manifest["streams"] == before["streams"]
+    # a corrupt manifest cannot say what was added; an intact one keeps it
+    synthetic_dataset.update(stereo={"overlap_columns": 41})
+    assert Dataset.rebuild(synthetic_dataset.root).manifest["stereo"] == {"overlap_columns": 41}
+
+
+def test_a_second_writer_is_refused_while_the_lock_is_held(synthetic_dataset):
+    other = Dataset(synthetic_dataset.root)
+    with synthetic_dataset.lock():
+        with pytest.raises(DatasetError, match="another process"):
+            other.update(normalization={})
+    other.update(normalization={"obs/joints": [0, 1]})
+    assert Dataset(synthetic_dataset.root).manifest["normalization"] == {"obs/joints": [0, 1]}
+
+
+def test_manifest_paths_that_leave_the_dataset_are_refused(synthetic_dataset):
+    with pytest.raises(DatasetError, match="leaves the dataset"):
+        synthetic_dataset.episode_path("../../etc/passwd")
+    with pytest.raises(DatasetError, match="leaves the dataset"):
+        synthetic_dataset.open_episode({"file": "/etc/passwd"})
+
+
+def test_splits_are_stratified_by_position_and_reproducible(tmp_path):
+    from dpl_data.synthetic import make_synthetic_dataset
+
+    dataset = make_synthetic_dataset(tmp_path / "ds", episodes=30, frames=3, cameras={})
+    counts = dataset.assign_splits(valid=0.2, test=0.1, seed=7)
+    assert counts == {"train": 21, "valid": 6, "test": 3}
+    by_position = {}
+    for entry in dataset.episodes:
+        by_position.setdefault(entry["position"], []).append(entry["split"])
+    for splits in by_position.values():
+        assert splits.count("valid") == 2 and splits.count("test") == 1
+    first = [e["split"] for e in dataset.episodes]
+    dataset.assign_splits(valid=0.2, test=0.1, seed=7)
+    assert [e["split"] for e in Dataset(dataset.root).episodes] == first
+
+
+def test_episodes_of_another_task_or_shape_are_refused(synthetic_dataset):
+    writer = synthetic_dataset.new_episode({"task": "stack"})
+    writer.append({"obs/joints": np.zeros(8)}, time=0.0)
+    with pytest.raises(DatasetError, match="task 'stack'"):
+        writer.finish()
+    assert len(Dataset(synthetic_dataset.root).episodes) == 3
+
+
+def test_create_refuses_an_existing_dataset(synthetic_dataset):
+    with pytest.raises(DatasetError, match="exists already"):
+        Dataset.create(synthetic_dataset.root, "towel", 10.0)
