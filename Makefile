@@ -1,0 +1,56 @@
+# dpl: `make demo` runs the end-to-end pipeline, `make test` the fast tests.
+# Both create .venv, install the Debian libraries for offscreen MuJoCo rendering
+# when missing, the CPU build of torch and the package itself.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.dpl-installed
+GL_PACKAGES := libegl1 libopengl0 libgl1-mesa-dri libosmesa6
+DEMO_DIR := out/demo
+
+export MUJOCO_GL ?= egl
+
+.PHONY: demo test test-slow bench lint system-libs clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+system-libs:
+	@if ! dpkg -s $(GL_PACKAGES) >/dev/null 2>&1; then \
+		echo "installing offscreen GL libraries: $(GL_PACKAGES)"; \
+		if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
+		$$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $(GL_PACKAGES); \
+	fi
+
+# torch first, pinned, so that nothing later pulls a multi-GB CUDA build.
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/pip check
+	touch $(STAMP)
+
+demo: system-libs $(STAMP)
+	rm -rf $(DEMO_DIR)
+	$(BIN)/python -m dpl_data.synthetic $(DEMO_DIR)/synthetic
+	$(BIN)/dpl convert $(DEMO_DIR)/synthetic --to mcap --out $(DEMO_DIR)/mcap
+	$(BIN)/dpl convert $(DEMO_DIR)/mcap --to hdf5 --out $(DEMO_DIR)/from_mcap
+	$(BIN)/dpl convert $(DEMO_DIR)/synthetic --to robomimic --out $(DEMO_DIR)/robomimic.hdf5
+	$(BIN)/dpl view $(DEMO_DIR)/synthetic/episodes/episode_000000.h5 --out $(DEMO_DIR)/episode_000000.png
+	$(BIN)/dpl info $(DEMO_DIR)/from_mcap
+
+test: system-libs $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test-slow: system-libs $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
+
+bench: system-libs $(STAMP)
+	$(BIN)/python bench/io.py
+	$(BIN)/python bench/scenes.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+clean:
+	rm -rf $(VENV) out .pytest_cache
