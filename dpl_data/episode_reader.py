@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,15 +28,38 @@ from dpl_data.schema import (
 )
 
 
-@dataclass(frozen=True)
 class StreamInfo:
-    """What a stream holds, read from the file without loading it."""
+    """What a stream holds, read from the file without loading it.
 
-    name: str
-    shape: tuple[int, ...]  # per frame
-    dtype: np.dtype
-    names: list[str]
-    unit: str
+    shape and dtype are read on open; names and unit (HDF5 attributes, ~30 us
+    each) only when asked, since most readers never need them.
+    """
+
+    def __init__(self, name: str, dataset: h5py.Dataset) -> None:
+        self.name = name
+        self.shape: tuple[int, ...] = tuple(dataset.shape[1:])  # per frame
+        self.dtype: np.dtype = dataset.dtype
+        self._dataset = dataset
+        self._names: list[str] | None = None
+        self._unit: str | None = None
+
+    @property
+    def names(self) -> list[str]:
+        if self._names is None:
+            width = self.shape[-1] if self.shape else 1
+            raw = self._dataset.attrs.get("names")
+            self._names = list(_decode(raw)) if raw is not None else spec_for(self.name).default_names(width)
+        return self._names
+
+    @property
+    def unit(self) -> str:
+        if self._unit is None:
+            raw = self._dataset.attrs.get("unit")
+            self._unit = str(_decode(raw)) if raw is not None else spec_for(self.name).unit
+        return self._unit
+
+    def __repr__(self) -> str:
+        return f"StreamInfo({self.name!r}, shape={self.shape}, dtype={self.dtype})"
 
 
 def _decode(value: Any) -> Any:
@@ -101,10 +123,7 @@ class Episode:
                 raise EpisodeFileError(f"{self.path}: {name}: {problem}")
             if dataset.shape[0] != length:
                 raise EpisodeFileError(f"{self.path}: {name}: {dataset.shape[0]} frames, but time has {length}")
-            width = dataset.shape[-1] if dataset.ndim > 1 else 1
-            names = _decode(dataset.attrs.get("names", spec.default_names(width)))
-            streams[name] = StreamInfo(name, tuple(dataset.shape[1:]), dataset.dtype, list(names),
-                                       str(_decode(dataset.attrs.get("unit", spec.unit))))
+            streams[name] = StreamInfo(name, dataset)
         return streams
 
     # --- access -------------------------------------------------------------------

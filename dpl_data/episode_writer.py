@@ -108,7 +108,11 @@ class EpisodeWriter:
             self._file.attrs[key] = value
         self._streams: tuple[str, ...] | None = None
         self._shapes: dict[str, tuple[int, ...]] = {}
-        self._buffer: dict[str, list[np.ndarray]] = {}
+        self._blocks: dict[str, np.ndarray] = {}
+        self._datasets: dict[str, h5py.Dataset] = {}
+        self._is_image: dict[str, bool] = {}
+        self._sizes: dict[str, int] = {}
+        self._buffered = 0
         self._written = 0
         self._last_time = -np.inf
         self._last_flush = _time.monotonic()
@@ -123,7 +127,7 @@ class EpisodeWriter:
     @property
     def frames(self) -> int:
         """Frames appended so far (written or buffered)."""
-        return self._written + (len(self._buffer["time"]) if self._buffer else 0)
+        return self._written + self._buffered
 
     def append(self, frame: Mapping[str, Any], time: float | None = None) -> None:
         """Add one frame: stream name -> value; `time` [s] here or as frame["time"].
@@ -133,31 +137,52 @@ class EpisodeWriter:
         """
         if self._file is None:
             raise EpisodeFileError(f"{self.partial}: writer already finished or discarded")
-        frame = dict(frame)
         if time is not None:
-            frame["time"] = time
+            frame = {**frame, "time": time}
         if "time" not in frame:
             raise SchemaError("frame has no time: pass time= or a 'time' entry")
-        coerced = {name: coerce_frame(name, value) for name, value in frame.items()}
-        t = float(coerced["time"])
-        if not t > self._last_time:
-            raise SchemaError(f"time must increase: {t} after {self._last_time}")
         if self._streams is None:
-            self._streams = tuple(sorted(coerced))
-            self._shapes = {name: tuple(v.shape) for name, v in coerced.items()}
-            self._buffer = {name: [] for name in self._streams}
-        elif set(coerced) != set(self._streams):
-            missing = sorted(set(self._streams) - set(coerced))
-            extra = sorted(set(coerced) - set(self._streams))
+            self._start_streams(frame)
+        elif len(frame) != len(self._streams) or any(name not in frame for name in self._streams):
+            missing = sorted(set(self._streams) - set(frame))
+            extra = sorted(set(frame) - set(self._streams))
             raise SchemaError(f"frame streams differ from the first frame: missing {missing}, extra {extra}")
-        for name, value in coerced.items():
-            if value.shape != self._shapes[name]:
-                raise SchemaError(f"{name}: frame shape {value.shape}, first frame had {self._shapes[name]}")
-        for name, value in coerced.items():
-            self._buffer[name].append(value)
+        t = float(frame["time"])
+        if not t > self._last_time:  # also refuses NaN
+            raise SchemaError(f"time must increase: {t} after {self._last_time}")
+        row = self._buffered
+        # Copy into the block's preallocated row; the row only counts once every stream passed.
+        for name, block in self._blocks.items():
+            value = frame[name]
+            if not isinstance(value, np.ndarray):
+                value = np.asarray(value)
+            if self._is_image[name]:
+                if value.dtype != np.uint8 or value.shape != block.shape[1:]:
+                    coerce_frame(name, value)  # raises with the precise reason
+                    raise SchemaError(f"{name}: frame shape {value.shape}, first frame had {block.shape[1:]}")
+                block[row] = value
+            else:
+                if value.size != self._sizes[name] or value.dtype.kind not in "fiub":
+                    coerce_frame(name, value)
+                    raise SchemaError(f"{name}: frame has {value.size} values, first frame had {self._sizes[name]}")
+                target = block[row : row + 1].reshape(-1)  # a view, also for the scalar time stream
+                target[...] = value.reshape(-1)
+                if not np.isfinite(target).all():
+                    raise SchemaError(f"{name}: NaN or Inf refused")
+        self._buffered = row + 1
         self._last_time = t
-        if len(self._buffer["time"]) >= self.block_frames or self._flush_due():
+        if self._buffered >= self.block_frames or self._flush_due():
             self.flush()
+
+    def _start_streams(self, frame: Mapping[str, Any]) -> None:
+        """The first frame fixes the streams, their shapes and the block buffers."""
+        coerced = {name: coerce_frame(name, value) for name, value in frame.items()}
+        self._streams = tuple(sorted(coerced))
+        self._shapes = {name: tuple(v.shape) for name, v in coerced.items()}
+        self._blocks = {name: np.empty((self.block_frames, *self._shapes[name]), dtype=spec_for(name).dtype)
+                        for name in self._streams}
+        self._is_image = {name: is_image(name) for name in self._streams}
+        self._sizes = {name: int(np.prod(self._shapes[name], dtype=int)) for name in self._streams}
 
     def append_block(self, streams: Mapping[str, np.ndarray]) -> None:
         """Add many frames at once: name -> (N, ...) arrays, with 'time' among them."""
@@ -176,17 +201,17 @@ class EpisodeWriter:
     def flush(self) -> None:
         """Write the buffered frames as one block and flush the file (readers see them)."""
         assert self._file is not None
-        count = len(self._buffer["time"]) if self._buffer else 0
+        count = self._buffered
         if count:
             if self._written == 0:
                 self._create_datasets()
             start, stop = self._written, self._written + count
-            for name in self._streams or ():
-                dataset = self._file[name]
+            for name in self._streams or ():  # sorted: "time" is written last (repair relies on it)
+                dataset = self._datasets[name]
                 dataset.resize(stop, axis=0)
-                dataset[start:stop] = np.stack(self._buffer[name])
-                self._buffer[name].clear()
+                dataset[start:stop] = self._blocks[name][:count]
             self._written = stop
+            self._buffered = 0
         self._file.flush()
         self._last_flush = _time.monotonic()
 
@@ -196,7 +221,7 @@ class EpisodeWriter:
             spec = spec_for(name)
             shape = self._shapes[name]
             chunks, compression = layout_for(spec, shape)
-            dataset = self._file.create_dataset(
+            dataset = self._datasets[name] = self._file.create_dataset(
                 name, shape=(0, *shape), maxshape=(None, *shape), dtype=spec.dtype,
                 chunks=chunks, compression=compression,
             )
