@@ -1,0 +1,167 @@
+"""Episode I/O throughput against np.save / np.load of the same arrays, measured in the same run.
+
+Two episodes from the papers: 200 frames of stereo 64x64 (towel, paper 001) and
+450 frames of 65x40 (stack, paper 000). Writing goes through EpisodeWriter one
+frame at a time, as a recorder does, including finish() (fsync + rename); the
+reference np.save writes one .npy per stream, and is timed with and without an
+fsync so that the ratio compares like with like. Reading loads every stream,
+images included. MCAP export (PNG images) is timed against np.save too.
+
+Usage: python bench/io.py [--repeats 5] [--layouts]   (--layouts also times other image layouts)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from dpl_data import storage_layout
+from dpl_data.episode_reader import read_episode
+from dpl_data.episode_writer import EpisodeWriter
+from dpl_data.synthetic import synthetic_streams
+
+GOAL_WRITE = 0.5
+GOAL_READ = 0.8
+CASES = {
+    "towel 200 x stereo 64x64": dict(frames=200, joints=8, cameras={"left": (64, 64), "right": (64, 64)}),
+    "stack 450 x 65x40": dict(frames=450, joints=3, cameras={"head": (40, 65)}),
+}
+
+
+def timed(fn: Callable[[], object], repeats: int, setup: Callable[[], object] | None = None) -> float:
+    """Median seconds of `fn` over `repeats` runs, each after `setup`."""
+    times = []
+    for _ in range(repeats):
+        if setup:
+            setup()
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def fsync_file(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    os.fsync(fd)
+    os.close(fd)
+
+
+def npy_save(streams: dict[str, np.ndarray], folder: Path, sync: bool) -> None:
+    for name, values in streams.items():
+        path = folder / (name.replace("/", "_") + ".npy")
+        np.save(path, values)
+        if sync:
+            fsync_file(path)
+
+
+def npy_load(streams: dict[str, np.ndarray], folder: Path) -> None:
+    for name in streams:
+        np.load(folder / (name.replace("/", "_") + ".npy"))
+
+
+def dpl_write(streams: dict[str, np.ndarray], path: Path) -> None:
+    writer = EpisodeWriter(path, {"task": "bench", "rate_hz": 10.0})
+    names = list(streams)
+    for i in range(len(streams["time"])):
+        writer.append({name: streams[name][i] for name in names})
+    writer.finish(success=True)
+
+
+def dpl_read(path: Path) -> None:
+    with read_episode(path) as episode:
+        for name in episode.streams:
+            episode[name]
+
+
+def clear(folder: Path) -> None:
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+
+
+def bench_case(label: str, streams: dict[str, np.ndarray], work: Path, repeats: int) -> dict[str, float]:
+    megabytes = sum(v.nbytes for v in streams.values()) / 1e6
+    npy_dir, h5_dir = work / "npy", work / "h5"
+    h5_path = h5_dir / "episode_000000.h5"
+    ref_write = timed(lambda: npy_save(streams, npy_dir, sync=False), repeats, lambda: clear(npy_dir))
+    ref_write_sync = timed(lambda: npy_save(streams, npy_dir, sync=True), repeats, lambda: clear(npy_dir))
+    ref_read = timed(lambda: npy_load(streams, npy_dir), repeats)
+    write = timed(lambda: dpl_write(streams, h5_path), repeats, lambda: clear(h5_dir))
+    read = timed(lambda: dpl_read(h5_path), repeats)
+    size = h5_path.stat().st_size / 1e6
+    print(f"\n{label}: {megabytes:.1f} MB of arrays, episode file {size:.1f} MB")
+    print(f"  np.save            {megabytes / ref_write:8.0f} MB/s   "
+          f"(with fsync {megabytes / ref_write_sync:6.0f} MB/s)")
+    print(f"  EpisodeWriter      {megabytes / write:8.0f} MB/s   ratio {ref_write / write:5.2f}x np.save, "
+          f"{ref_write_sync / write:5.2f}x np.save+fsync  (goal >= {GOAL_WRITE}x)")
+    print(f"  np.load            {megabytes / ref_read:8.0f} MB/s")
+    print(f"  read_episode       {megabytes / read:8.0f} MB/s   ratio {ref_read / read:5.2f}x np.load  "
+          f"(goal >= {GOAL_READ}x)")
+    result = {"write_ratio": ref_write / write, "write_ratio_sync": ref_write_sync / write,
+              "read_ratio": ref_read / read}
+    try:
+        from dpl_data.mcap_export import export_episode  # noqa: F401
+    except ImportError:
+        return result
+    mcap_path = work / "episode_000000.mcap"
+    export = timed(lambda: _mcap_export(h5_path, mcap_path), repeats, lambda: mcap_path.unlink(missing_ok=True))
+    print(f"  MCAP export (PNG)  {megabytes / export:8.0f} MB/s   ratio {ref_write / export:5.2f}x np.save, "
+          f"file {mcap_path.stat().st_size / 1e6:.1f} MB")
+    result["mcap_ratio"] = ref_write / export
+    return result
+
+
+def _mcap_export(h5_path: Path, mcap_path: Path) -> None:
+    from dpl_data.mcap_export import export_episode
+
+    export_episode(h5_path, mcap_path)
+
+
+def bench_layouts(streams: dict[str, np.ndarray], work: Path, repeats: int) -> None:
+    """Image chunking/compression alternatives, to justify storage_layout's choice."""
+    original = (storage_layout.IMAGE_CHUNK_FRAMES, storage_layout.IMAGE_COMPRESSION)
+    print("\n  image layout          write ms   read ms   file MB")
+    for chunk, compression in ((1, None), (16, None), (1, "lzf"), (16, "lzf"), (1, "gzip")):
+        storage_layout.IMAGE_CHUNK_FRAMES, storage_layout.IMAGE_COMPRESSION = chunk, compression
+        h5_dir = work / "layout"
+        path = h5_dir / "episode_000000.h5"
+        write = timed(lambda p=path: dpl_write(streams, p), repeats, lambda d=h5_dir: clear(d))
+        read = timed(lambda p=path: dpl_read(p), repeats)
+        print(f"  chunk {chunk:>2} {str(compression):>5}       {write * 1e3:7.1f}   {read * 1e3:7.1f}   "
+              f"{path.stat().st_size / 1e6:6.2f}")
+    storage_layout.IMAGE_CHUNK_FRAMES, storage_layout.IMAGE_COMPRESSION = original
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--layouts", action="store_true", help="also time other image chunk/compression layouts")
+    args = parser.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="dpl-bench-io-"))
+    failed = []
+    try:
+        for label, case in CASES.items():
+            streams = synthetic_streams(case["frames"], joints=case["joints"], cameras=case["cameras"])
+            result = bench_case(label, streams, work, args.repeats)
+            if result["write_ratio"] < GOAL_WRITE:
+                failed.append(f"{label}: write {result['write_ratio']:.2f}x < {GOAL_WRITE}x")
+            if result["read_ratio"] < GOAL_READ:
+                failed.append(f"{label}: read {result['read_ratio']:.2f}x < {GOAL_READ}x")
+            if args.layouts:
+                bench_layouts(streams, work, args.repeats)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    print("\n" + ("goals met" if not failed else "goals missed: " + "; ".join(failed)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
