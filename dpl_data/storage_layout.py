@@ -1,9 +1,11 @@
 """How each stream is laid out in HDF5: chunk shape and compression, chosen from bench/io.py.
 
-Measured there (see README, "Benchmarks"): LZF barely shrinks rendered frames
-while making reads several times slower, so images are stored uncompressed,
-one frame per chunk (a viewer reading frame k touches one chunk). Numeric
-streams are tiny; large chunks keep the per-chunk overhead negligible.
+Measured there (README, "Benchmarks"): LZF made reads about twice as slow and
+writes no faster, so images are stored uncompressed; chunks of 16 frames read
+faster than one-frame chunks (fewer chunk lookups) while a viewer reading
+frame k still touches only 16 frames (200 KB for stereo 64x64). DESIGN.md
+allows lzf or gzip per camera for datasets where disk matters more than speed.
+Numeric streams are tiny; large chunks keep the per-chunk overhead negligible.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 from dpl_data.schema import StreamSpec
 
 NUMERIC_CHUNK_FRAMES = 1024
-IMAGE_CHUNK_FRAMES = 1
+IMAGE_CHUNK_FRAMES = 16
 IMAGE_COMPRESSION: str | None = None
 
 
