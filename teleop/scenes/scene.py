@@ -164,6 +164,9 @@ class Scene(ABC):
 
     def observe(self, images: bool = True) -> dict[str, np.ndarray]:
         """Streams keyed by episode names; images only when asked (rendering costs)."""
+        # mj_step leaves positions from before its integration; bring kinematics,
+        # cameras and flex vertices up to the current state so obs and images agree.
+        mujoco.mj_fwdKinematics(self.model, self.data)
         obs = {key: np.asarray(value, dtype=np.float32) for key, value in self._observe_state().items()}
         if images:
             for camera in self.cameras:
