@@ -68,8 +68,8 @@ def scene_picture(name: str, out: Path, position: str | None = None, seed: int =
             if col == 0:
                 tag = "success" if (label == "end" and success) else label
                 ax.set_ylabel(tag, fontsize=10)
-    fig.suptitle(f"{name} at position {position}, seed {seed}: start and end of the scripted expert "
-                 f"({expert.steps} steps at {expert.rate_hz:g} Hz, success={success})", fontsize=10)
+    fig.suptitle(f"{name}, position {position}, seed {seed}: start and end of the scripted expert\n"
+                 f"{expert.steps} steps at {expert.rate_hz:g} Hz, success={success}", fontsize=9)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=100)
