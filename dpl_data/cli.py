@@ -108,18 +108,12 @@ def convert(src: Annotated[Path, typer.Argument(help="dataset dir, episode .h5, 
 
     from dpl_data.convert import convert as run_convert
 
-    with Progress(transient=True) as bar:
+    with Progress(transient=True, console=Console(stderr=True)) as bar:
         task = bar.add_task(f"{src.name} -> {to}", total=None)
         report = run_convert(src, to, out, jpeg_quality=jpeg_quality,
                              progress=lambda done, total: bar.update(task, completed=done, total=total))
-    for line in _report_lines(report):
+    for line in report.lines():
         typer.echo(line)
-
-
-def _report_lines(report: Any) -> list[str]:
-    if hasattr(report, "lines"):
-        return list(report.lines())
-    return [str(report)]
 
 
 # --- plug-ins -------------------------------------------------------------------------

@@ -55,6 +55,14 @@ class ConversionReport:
     skipped_topics: dict[str, int] = field(default_factory=dict)
     skipped_streams: tuple[str, ...] = ()
 
+    def lines(self) -> list[str]:
+        """What the CLI prints: one summary line, then one per skipped topic or stream."""
+        lines = [f"{self.src} -> {self.out} ({self.to}): {self.episodes} episodes, {self.frames} frames, "
+                 f"{len(self.files)} files"]
+        lines += [f"skipped unknown topic {topic} ({count} messages)" for topic, count in self.skipped_topics.items()]
+        lines += [f"left out stream {name} (neither obs nor action in robomimic)" for name in self.skipped_streams]
+        return lines
+
 
 @dataclass(frozen=True)
 class _Source:
