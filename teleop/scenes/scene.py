@@ -114,6 +114,7 @@ class Scene(ABC):
         self._light_diffuse = model.light_diffuse.copy()
         self._light_ambient = model.light_ambient.copy()
         self._geom_rgba = model.geom_rgba.copy()
+        self._geom_matid = model.geom_matid.copy()
         self.position_label = ""
         self.position_value = 0.0
         self.seed = 0
@@ -137,6 +138,7 @@ class Scene(ABC):
         self.model.light_diffuse[:] = self._light_diffuse
         self.model.light_ambient[:] = self._light_ambient
         self.model.geom_rgba[:] = self._geom_rgba
+        self.model.geom_matid[:] = self._geom_matid
         self._visual = _VisualState()
         self._reset_state(self.position_value, self.rng)
         mujoco.mj_forward(self.model, self.data)
