@@ -21,6 +21,7 @@ import numpy as np
 from dpl_data.dataset import EPISODES, Dataset, episode_filename
 from dpl_data.episode_writer import PARTIAL_SUFFIX, EpisodeWriter, final_path
 from dpl_data.errors import DatasetError
+from dpl_data.hdf5_superblock import clear_write_flags
 from dpl_data.schema import ATTRIBUTE_TYPES, is_image
 
 SALVAGE_SUFFIX = ".salvage"
@@ -36,11 +37,21 @@ class RepairReport:
 
 
 def _open_partial(path: Path) -> h5py.File | None:
+    """Open a killed writer's file: as SWMR, as a closed file, or after clearing its write flags.
+
+    The last case is a writer killed outside SWMR mode (before its first block,
+    or inside finish() while it set the final attributes).
+    """
     for kwargs in ({"swmr": True, "libver": "latest"}, {}):
         try:
             return h5py.File(path, "r", **kwargs)
         except OSError:
             continue
+    if clear_write_flags(path):
+        try:
+            return h5py.File(path, "r")
+        except OSError:
+            return None
     return None
 
 

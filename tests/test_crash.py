@@ -100,3 +100,26 @@ def test_sigkill_at_a_random_frame_loses_no_finished_episode(tmp_path, trial):
         assert entry["success"] is False and entry["source"] == "repair"
     else:
         assert flushed == 0 or f"episodes/episode_{current:06d}.h5" in finished
+
+
+def test_a_file_killed_outside_swmr_mode_opens_after_its_write_flags_are_cleared(tmp_path):
+    from dpl_data.hdf5_superblock import clear_write_flags, lookup3
+
+    path = tmp_path / "killed.h5"
+    code = textwrap.dedent(f"""
+        import os, signal, h5py, numpy as np
+        f = h5py.File({str(path)!r}, "w", libver="latest")
+        f.create_dataset("time", data=np.arange(5.0))
+        f.flush()
+        os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    subprocess.run([sys.executable, "-c", code])
+    with pytest.raises(OSError, match="already open for write"):
+        import h5py
+
+        h5py.File(path, "r")
+    assert clear_write_flags(path)
+    with h5py.File(path, "r") as f:
+        np.testing.assert_array_equal(f["time"][:], np.arange(5.0))
+    head = path.read_bytes()[:48]
+    assert lookup3(head[:44]) == int.from_bytes(head[44:48], "little")  # HDF5 accepts our checksum too
