@@ -20,7 +20,7 @@ from dpl_data.schema import (
     ATTRIBUTE_TYPES,
     FORMAT_VERSION,
     camera_of,
-    frame_shape_ok,
+    check_layout,
     is_image,
     normalize_attributes,
     spec_for,
@@ -113,18 +113,9 @@ class Episode:
         streams = {}
         for name, dataset in found.items():
             try:
-                spec = spec_for(name)
+                check_layout(name, dataset.dtype, dataset.shape, length)
             except SchemaError as exc:
                 raise EpisodeFileError(f"{self.path}: {exc}") from exc
-            if dataset.dtype != spec.dtype:
-                raise EpisodeFileError(f"{self.path}: {name}: dtype {dataset.dtype}, expected {spec.dtype}")
-            if dataset.ndim == 0:
-                raise EpisodeFileError(f"{self.path}: {name}: scalar, expected a stream of frames")
-            problem = frame_shape_ok(spec, tuple(dataset.shape[1:]))
-            if problem:
-                raise EpisodeFileError(f"{self.path}: {name}: {problem}")
-            if dataset.shape[0] != length:
-                raise EpisodeFileError(f"{self.path}: {name}: {dataset.shape[0]} frames, but time has {length}")
             streams[name] = StreamInfo(name, dataset)
         return streams
 

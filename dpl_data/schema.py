@@ -110,18 +110,24 @@ def frame_shape_ok(spec: StreamSpec, shape: tuple[int, ...]) -> str | None:
     return None
 
 
-def validate_stream(name: str, array: np.ndarray, length: int | None = None) -> StreamSpec:
-    """Check a whole stream (T, ...) as stored in a file: dtype exact, shape, length, finite."""
+def check_layout(name: str, dtype: np.dtype, shape: tuple[int, ...], length: int | None = None) -> StreamSpec:
+    """Check a stored stream's dtype (exact), per-frame shape and length without reading its data."""
     spec = spec_for(name)
-    if array.dtype != spec.dtype:
-        raise SchemaError(f"{name}: dtype {array.dtype}, expected {spec.dtype}")
-    if array.ndim == 0:
+    if dtype != spec.dtype:
+        raise SchemaError(f"{name}: dtype {dtype}, expected {spec.dtype}")
+    if len(shape) == 0:
         raise SchemaError(f"{name}: scalar, expected a stream of frames")
-    problem = frame_shape_ok(spec, tuple(array.shape[1:]))
+    problem = frame_shape_ok(spec, tuple(shape[1:]))
     if problem:
         raise SchemaError(f"{name}: {problem}")
-    if length is not None and array.shape[0] != length:
-        raise SchemaError(f"{name}: {array.shape[0]} frames, but time has {length}")
+    if length is not None and shape[0] != length:
+        raise SchemaError(f"{name}: {shape[0]} frames, but time has {length}")
+    return spec
+
+
+def validate_stream(name: str, array: np.ndarray, length: int | None = None) -> StreamSpec:
+    """Check a whole stream (T, ...) as stored in a file: layout, and finite values."""
+    spec = check_layout(name, array.dtype, array.shape, length)
     if not spec.image and not np.all(np.isfinite(array)):
         raise SchemaError(f"{name}: holds NaN or Inf")
     return spec
