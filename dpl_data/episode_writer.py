@@ -108,10 +108,11 @@ class EpisodeWriter:
             self._file.attrs[key] = value
         self._streams: tuple[str, ...] | None = None
         self._shapes: dict[str, tuple[int, ...]] = {}
-        self._blocks: dict[str, np.ndarray] = {}
+        self._image_blocks: list[tuple[str, np.ndarray]] = []
+        self._numeric_columns: list[tuple[str, slice, int]] = []
+        self._numeric_block = np.empty((0, 0), np.float32)
+        self._time_block = np.empty(0, np.float64)
         self._datasets: dict[str, h5py.Dataset] = {}
-        self._is_image: dict[str, bool] = {}
-        self._sizes: dict[str, int] = {}
         self._buffered = 0
         self._written = 0
         self._last_time = -np.inf
@@ -143,6 +144,7 @@ class EpisodeWriter:
             raise SchemaError("frame has no time: pass time= or a 'time' entry")
         if self._streams is None:
             self._start_streams(frame)
+            self._create_datasets()
         elif len(frame) != len(self._streams) or any(name not in frame for name in self._streams):
             missing = sorted(set(self._streams) - set(frame))
             extra = sorted(set(frame) - set(self._streams))
@@ -151,38 +153,62 @@ class EpisodeWriter:
         if not t > self._last_time:  # also refuses NaN
             raise SchemaError(f"time must increase: {t} after {self._last_time}")
         row = self._buffered
-        # Copy into the block's preallocated row; the row only counts once every stream passed.
-        for name, block in self._blocks.items():
+        # Copy into the blocks' preallocated row; the row only counts once every stream passed.
+        for name, block in self._image_blocks:
+            value = frame[name]
+            if not isinstance(value, np.ndarray) or value.dtype != np.uint8 or value.shape != block.shape[1:]:
+                coerce_frame(name, value)  # raises with the precise reason
+                raise SchemaError(f"{name}: frame shape {np.shape(value)}, first frame had {block.shape[1:]}")
+            block[row] = value
+        numeric = self._numeric_block[row]
+        for name, columns, size in self._numeric_columns:
             value = frame[name]
             if not isinstance(value, np.ndarray):
                 value = np.asarray(value)
-            if self._is_image[name]:
-                if value.dtype != np.uint8 or value.shape != block.shape[1:]:
-                    coerce_frame(name, value)  # raises with the precise reason
-                    raise SchemaError(f"{name}: frame shape {value.shape}, first frame had {block.shape[1:]}")
-                block[row] = value
-            else:
-                if value.size != self._sizes[name] or value.dtype.kind not in "fiub":
-                    coerce_frame(name, value)
-                    raise SchemaError(f"{name}: frame has {value.size} values, first frame had {self._sizes[name]}")
-                target = block[row : row + 1].reshape(-1)  # a view, also for the scalar time stream
-                target[...] = value.reshape(-1)
-                if not np.isfinite(target).all():
-                    raise SchemaError(f"{name}: NaN or Inf refused")
+            if value.size != size or value.dtype.kind not in "fiub":
+                coerce_frame(name, value)
+                raise SchemaError(f"{name}: frame has {value.size} values, first frame had {size}")
+            numeric[columns] = value.reshape(-1)
+        if not np.isfinite(numeric).all():  # one check for all float32 streams; then find the culprit
+            bad = [name for name, columns, _ in self._numeric_columns if not np.isfinite(numeric[columns]).all()]
+            raise SchemaError(f"{', '.join(bad)}: NaN or Inf refused")
+        self._time_block[row] = t
         self._buffered = row + 1
         self._last_time = t
         if self._buffered >= self.block_frames or self._flush_due():
             self.flush()
 
     def _start_streams(self, frame: Mapping[str, Any]) -> None:
-        """The first frame fixes the streams, their shapes and the block buffers."""
+        """The first frame fixes the streams, their shapes and the block buffers.
+
+        Images get a block each; every float32 stream is a column range of one
+        shared block, so a frame's NaN check is one call.
+        """
         coerced = {name: coerce_frame(name, value) for name, value in frame.items()}
         self._streams = tuple(sorted(coerced))
         self._shapes = {name: tuple(v.shape) for name, v in coerced.items()}
-        self._blocks = {name: np.empty((self.block_frames, *self._shapes[name]), dtype=spec_for(name).dtype)
-                        for name in self._streams}
-        self._is_image = {name: is_image(name) for name in self._streams}
-        self._sizes = {name: int(np.prod(self._shapes[name], dtype=int)) for name in self._streams}
+        self._image_blocks = [(name, np.empty((self.block_frames, *self._shapes[name]), np.uint8))
+                              for name in self._streams if is_image(name)]
+        self._numeric_columns, width = [], 0
+        for name in self._streams:
+            if not is_image(name) and name != "time":
+                size = int(np.prod(self._shapes[name], dtype=int))
+                self._numeric_columns.append((name, slice(width, width + size), size))
+                width += size
+        self._numeric_block = np.empty((self.block_frames, width), np.float32)
+        self._time_block = np.empty(self.block_frames, np.float64)
+
+    def _block_rows(self, name: str, count: int) -> np.ndarray:
+        """The first `count` buffered frames of one stream, shaped as its dataset."""
+        if name == "time":
+            return self._time_block[:count]
+        for image, block in self._image_blocks:
+            if image == name:
+                return block[:count]
+        for numeric, columns, _ in self._numeric_columns:
+            if numeric == name:
+                return self._numeric_block[:count, columns].reshape(count, *self._shapes[name])
+        raise KeyError(name)
 
     def append_block(self, streams: Mapping[str, np.ndarray]) -> None:
         """Add many frames at once: name -> (N, ...) arrays, with 'time' among them."""
@@ -203,13 +229,11 @@ class EpisodeWriter:
         assert self._file is not None
         count = self._buffered
         if count:
-            if self._written == 0:
-                self._create_datasets()
             start, stop = self._written, self._written + count
             for name in self._streams or ():  # sorted: "time" is written last (repair relies on it)
                 dataset = self._datasets[name]
                 dataset.resize(stop, axis=0)
-                dataset[start:stop] = self._blocks[name][:count]
+                dataset[start:stop] = self._block_rows(name, count)
             self._written = stop
             self._buffered = 0
         self._file.flush()
@@ -244,18 +268,19 @@ class EpisodeWriter:
         if self.frames == 0:
             self.discard()
             raise SchemaError(f"{self.path}: no frames appended; nothing written")
-        self.flush()
-        self._file.close()
-        self._file = None
         final_attrs = dict(self.attrs)
         if success is not None:
             final_attrs["success"] = success
         final_attrs.update(attrs)
         final_attrs = normalize_attributes(final_attrs)
-        # SWMR forbids attribute changes, so the final attributes go in after it closed.
-        with h5py.File(self.partial, "r+", libver="latest") as f:
-            for key, value in final_attrs.items():
-                f.attrs[key] = value
+        self.flush()
+        # Changing an existing attribute is allowed in SWMR mode, so the file never
+        # leaves it (a kill here still leaves a readable partial).
+        for key, value in final_attrs.items():
+            if value != self.attrs[key]:
+                self._file.attrs[key] = value
+        self._file.close()
+        self._file = None
         fd = os.open(self.partial, os.O_RDONLY)
         try:
             os.fsync(fd)
