@@ -39,7 +39,7 @@ class StreamInfo:
         self.name = name
         self.shape: tuple[int, ...] = tuple(dataset.shape[1:])  # per frame
         self.dtype: np.dtype = dataset.dtype
-        self._dataset = dataset
+        self.dataset = dataset  # the open HDF5 handle; data is read only when indexed
         self._names: list[str] | None = None
         self._unit: str | None = None
 
@@ -47,14 +47,14 @@ class StreamInfo:
     def names(self) -> list[str]:
         if self._names is None:
             width = self.shape[-1] if self.shape else 1
-            raw = self._dataset.attrs.get("names")
+            raw = self.dataset.attrs.get("names")
             self._names = list(_decode(raw)) if raw is not None else spec_for(self.name).default_names(width)
         return self._names
 
     @property
     def unit(self) -> str:
         if self._unit is None:
-            raw = self._dataset.attrs.get("unit")
+            raw = self.dataset.attrs.get("unit")
             self._unit = str(_decode(raw)) if raw is not None else spec_for(self.name).unit
         return self._unit
 
@@ -137,7 +137,7 @@ class Episode:
         if name not in self.streams:
             raise EpisodeFileError(f"{self.path}: no stream {name!r}; streams: {', '.join(sorted(self.streams))}")
         try:
-            array = self._file[name][()]
+            array = self.streams[name].dataset[()]
         except OSError as exc:
             raise EpisodeFileError(f"{self.path}: {name}: unreadable ({exc})") from exc
         try:
@@ -151,13 +151,13 @@ class Episode:
         name = f"obs/images/{camera}"
         if name not in self.streams:
             raise EpisodeFileError(f"{self.path}: no camera {camera!r}; cameras: {', '.join(self.cameras) or 'none'}")
-        return self._file[name]
+        return self.streams[name].dataset
 
     def stream_attrs(self, name: str) -> dict[str, Any]:
         """The HDF5 attributes of one stream (names, unit, camera fovy/pos/quat)."""
         if name not in self.streams:
             raise EpisodeFileError(f"{self.path}: no stream {name!r}")
-        return {key: _decode(value) for key, value in self._file[name].attrs.items()}
+        return {key: _decode(value) for key, value in self.streams[name].dataset.attrs.items()}
 
     def numeric(self) -> dict[str, np.ndarray]:
         """Every non-image stream, loaded."""
@@ -166,7 +166,7 @@ class Episode:
     def iter_frames(self) -> Iterator[dict[str, np.ndarray]]:
         """Frame dicts (all streams, images included), one at a time."""
         numeric = self.numeric()
-        images = {name: self._file[name] for name in self.streams if is_image(name)}
+        images = {name: self.streams[name].dataset for name in self.streams if is_image(name)}
         for i in range(self.length):
             frame = {name: values[i] for name, values in numeric.items()}
             frame.update({name: dataset[i] for name, dataset in images.items()})
