@@ -68,6 +68,24 @@ def npy_load(streams: dict[str, np.ndarray], folder: Path) -> None:
         np.load(folder / (name.replace("/", "_") + ".npy"))
 
 
+def h5py_write(streams: dict[str, np.ndarray], path: Path) -> None:
+    """The floor: bare h5py writing whole arrays in one go (no frames, no SWMR, no checks), then fsync."""
+    import h5py
+
+    with h5py.File(path, "w") as f:
+        for name, values in streams.items():
+            f.create_dataset(name, data=values)
+    fsync_file(path)
+
+
+def h5py_read(streams: dict[str, np.ndarray], path: Path) -> None:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        for name in streams:
+            f[name][()]
+
+
 def dpl_write(streams: dict[str, np.ndarray], path: Path) -> None:
     writer = EpisodeWriter(path, {"task": "bench", "rate_hz": 10.0})
     names = list(streams)
@@ -94,6 +112,9 @@ def bench_case(label: str, streams: dict[str, np.ndarray], work: Path, repeats: 
     ref_write = timed(lambda: npy_save(streams, npy_dir, sync=False), repeats, lambda: clear(npy_dir))
     ref_write_sync = timed(lambda: npy_save(streams, npy_dir, sync=True), repeats, lambda: clear(npy_dir))
     ref_read = timed(lambda: npy_load(streams, npy_dir), repeats)
+    bare_path = work / "bare.h5"
+    bare_write = timed(lambda: h5py_write(streams, bare_path), repeats, lambda: bare_path.unlink(missing_ok=True))
+    bare_read = timed(lambda: h5py_read(streams, bare_path), repeats)
     write = timed(lambda: dpl_write(streams, h5_path), repeats, lambda: clear(h5_dir))
     read = timed(lambda: dpl_read(h5_path), repeats)
     size = h5_path.stat().st_size / 1e6
@@ -102,11 +123,15 @@ def bench_case(label: str, streams: dict[str, np.ndarray], work: Path, repeats: 
           f"(with fsync {megabytes / ref_write_sync:6.0f} MB/s)")
     print(f"  EpisodeWriter      {megabytes / write:8.0f} MB/s   ratio {ref_write / write:5.2f}x np.save, "
           f"{ref_write_sync / write:5.2f}x np.save+fsync  (goal >= {GOAL_WRITE}x)")
+    print(f"  bare h5py write    {megabytes / bare_write:8.0f} MB/s   ratio {ref_write_sync / bare_write:5.2f}x "
+          "np.save+fsync  (whole arrays at once, contiguous: the HDF5 floor)")
     print(f"  np.load            {megabytes / ref_read:8.0f} MB/s")
+    print(f"  bare h5py read     {megabytes / bare_read:8.0f} MB/s   ratio {ref_read / bare_read:5.2f}x np.load  "
+          "(the HDF5 floor)")
     print(f"  read_episode       {megabytes / read:8.0f} MB/s   ratio {ref_read / read:5.2f}x np.load  "
           f"(goal >= {GOAL_READ}x)")
-    result = {"write_ratio": ref_write / write, "write_ratio_sync": ref_write_sync / write,
-              "read_ratio": ref_read / read}
+    result = {"write_ratio": ref_write_sync / write, "write_ratio_nosync": ref_write / write,
+              "read_ratio": ref_read / read, "bare_read_ratio": ref_read / bare_read}
     try:
         from dpl_data.mcap_export import export_episode  # noqa: F401
     except ImportError:

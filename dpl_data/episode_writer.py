@@ -8,8 +8,9 @@ the finished name only appears through an atomic rename, a file called
 
 Frames are buffered and written in blocks (h5py costs ~0.3 ms per resize+write,
 so one frame at a time reaches only a few percent of `np.save`); a block is
-written when it holds `block_frames` frames or when `flush_interval_s` has
-passed since the last flush, whichever comes first.
+written when it holds `block_frames` frames (by default as many as fit in
+4 MiB, 16 to 256) or when `flush_interval_s` has passed since the last flush,
+whichever comes first.
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ from dpl_data.schema import coerce_frame, is_image, normalize_attributes, spec_f
 from dpl_data.storage_layout import layout_for
 
 PARTIAL_SUFFIX = ".partial"
+# Default block size: about 4 MiB of frames (fewer, larger HDF5 writes), 16 to 256 frames.
+BLOCK_BYTES = 4 * 2**20
+BLOCK_FRAMES_RANGE = (16, 256)
 
 
 def partial_path(final: Path) -> Path:
@@ -78,7 +82,7 @@ class EpisodeWriter:
         *,
         names: Mapping[str, list[str]] | None = None,
         camera_info: Mapping[str, Mapping[str, Any]] | None = None,
-        block_frames: int = 64,
+        block_frames: int | None = None,
         flush_interval_s: float = 1.0,
         on_finish: Callable[[Path], None] | None = None,
     ) -> None:
@@ -91,9 +95,9 @@ class EpisodeWriter:
         for key in self._names:
             spec_for(key)
         self._camera_info = {k: dict(v) for k, v in (camera_info or {}).items()}
-        if block_frames < 1 or flush_interval_s <= 0:
+        if (block_frames is not None and block_frames < 1) or flush_interval_s <= 0:
             raise SchemaError("block_frames must be >= 1 and flush_interval_s > 0")
-        self.block_frames = int(block_frames)
+        self.block_frames = int(block_frames) if block_frames is not None else 0  # 0: sized by the first frame
         self.flush_interval_s = float(flush_interval_s)
         self._on_finish = on_finish
         if self.path.exists():
@@ -187,6 +191,9 @@ class EpisodeWriter:
         coerced = {name: coerce_frame(name, value) for name, value in frame.items()}
         self._streams = tuple(sorted(coerced))
         self._shapes = {name: tuple(v.shape) for name, v in coerced.items()}
+        if not self.block_frames:
+            frame_bytes = sum(v.nbytes for v in coerced.values())
+            self.block_frames = int(np.clip(BLOCK_BYTES // max(frame_bytes, 1), *BLOCK_FRAMES_RANGE))
         self._image_blocks = [(name, np.empty((self.block_frames, *self._shapes[name]), np.uint8))
                               for name in self._streams if is_image(name)]
         self._numeric_columns, width = [], 0
