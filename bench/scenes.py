@@ -4,7 +4,8 @@ For each scene: physics steps/s through `Scene.advance` vs a bare `mj_step`
 loop; rendered frames/s through `Scene.render` (which includes resizing to the
 stored size) vs a bare `Renderer.render`; and the time for one whole expert
 episode with images every command step vs the bare loop doing the same number
-of physics steps and renders. Goals: dpl's overhead at most 15 %, one towel
+of physics steps and renders, replaying the controls the expert episode applied
+(so both simulate the same contacts). Goals: dpl's overhead at most 15 %, one towel
 episode (200 steps, stereo) under 10 s.
 
 Usage: python bench/scenes.py [--scenes towel,stack,handover] [--seconds 2]
@@ -16,10 +17,12 @@ import argparse
 import os
 import sys
 import time
+from statistics import median
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 
 from teleop.scenes import SCENES, make_scene  # noqa: E402
 
@@ -27,9 +30,14 @@ OVERHEAD_GOAL = 0.15
 TOWEL_EPISODE_GOAL_S = 10.0
 
 
-def bare_steps_per_s(model: mujoco.MjModel, seconds: float) -> float:
+def copy_state(model: mujoco.MjModel, source: mujoco.MjData) -> mujoco.MjData:
+    """A bare MjData in the scene's current state, so both loops simulate the same contacts."""
     data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
+    mujoco.mj_copyData(data, model, source)
+    return data
+
+
+def bare_steps_per_s(model: mujoco.MjModel, data: mujoco.MjData, seconds: float) -> float:
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
         for _ in range(50):
@@ -47,18 +55,13 @@ def dpl_steps_per_s(scene, seconds: float) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def bare_frames_per_s(model: mujoco.MjModel, data: mujoco.MjData, camera: str, size: tuple[int, int],
-                      seconds: float) -> float:
-    renderer = mujoco.Renderer(model, *size)
-    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+def bare_frames_per_s(renderer: mujoco.Renderer, data: mujoco.MjData, camera: str, seconds: float) -> float:
     frames, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
         renderer.update_scene(data, camera=camera)
         renderer.render()
         frames += 1
-    elapsed = time.perf_counter() - start
-    renderer.close()
-    return frames / elapsed
+    return frames / (time.perf_counter() - start)
 
 
 def dpl_frames_per_s(scene, camera: str, seconds: float) -> float:
@@ -69,40 +72,43 @@ def dpl_frames_per_s(scene, camera: str, seconds: float) -> float:
     return frames / (time.perf_counter() - start)
 
 
-def expert_episode(scene, position: str) -> tuple[float, int, bool]:
-    """Seconds for one expert episode with images every step; physics steps taken; success."""
+def expert_episode(scene, position: str) -> tuple[float, list[tuple[np.ndarray, ...]], bool]:
+    """Seconds for one expert episode with images every step, the controls it applied, and success.
+
+    The controls (ctrl and mocap poses after each command step) let the bare loop
+    replay the same motion, with the same contacts, without any dpl code.
+    """
     start = time.perf_counter()
     obs = scene.reset(position, seed=0)
     expert = scene.expert()
+    controls = []
     for _ in range(expert.steps):
         scene.command(expert.act(obs))
         scene.advance(1.0 / expert.rate_hz)
         obs = scene.observe(images=True)
+        controls.append((scene.data.ctrl.copy(), scene.data.mocap_pos.copy(), scene.data.mocap_quat.copy()))
     elapsed = time.perf_counter() - start
-    steps = int(round(scene.time / scene.model.opt.timestep))
-    return elapsed, steps, scene.success()
+    return elapsed, controls, scene.success()
 
 
-def bare_episode(model: mujoco.MjModel, steps: int, renders: int, cameras: dict) -> float:
-    """The bare loop doing the same physics steps and renders as an expert episode."""
-    data = mujoco.MjData(model)
+def bare_episode(model: mujoco.MjModel, start: mujoco.MjData, controls: list, steps_per_command: int,
+                 cameras: dict) -> float:
+    """The bare loop replaying an expert episode's controls: same physics steps and renders, no dpl code."""
+    data = copy_state(model, start)
     renderers = {name: mujoco.Renderer(model, *spec.render) for name, spec in cameras.items()}
     for renderer in renderers.values():
         renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-    per_render = max(1, steps // max(renders, 1))
-    start = time.perf_counter()
-    mujoco.mj_forward(model, data)
-    done = 0
-    for _ in range(renders):
-        for _ in range(per_render):
+    begin = time.perf_counter()
+    for ctrl, mocap_pos, mocap_quat in controls:
+        data.ctrl[:] = ctrl
+        data.mocap_pos[:] = mocap_pos
+        data.mocap_quat[:] = mocap_quat
+        for _ in range(steps_per_command):
             mujoco.mj_step(model, data)
-        done += per_render
         for name, renderer in renderers.items():
             renderer.update_scene(data, camera=name)
             renderer.render()
-    for _ in range(max(0, steps - done)):
-        mujoco.mj_step(model, data)
-    elapsed = time.perf_counter() - start
+    elapsed = time.perf_counter() - begin
     for renderer in renderers.values():
         renderer.close()
     return elapsed
@@ -118,22 +124,39 @@ def main() -> int:
         scene = make_scene(name)
         position = "C" if "C" in scene.positions else next(iter(scene.positions))
         scene.reset(position, seed=0)
-        print(f"\n{name}: timestep {scene.model.opt.timestep * 1e3:.1f} ms, cameras "
-              + ", ".join(f"{c} {s.render[1]}x{s.render[0]}->{s.store[1]}x{s.store[0]}" for c, s in scene.cameras.items()))
-        bare = bare_steps_per_s(scene.model, args.seconds)
-        ours = dpl_steps_per_s(scene, args.seconds)
+        start_state = copy_state(scene.model, scene.data)
+        sizes = ", ".join(f"{c} {s.render[1]}x{s.render[0]}->{s.store[1]}x{s.store[0]}"
+                          for c, s in scene.cameras.items())
+        print(f"\n{name}: timestep {scene.model.opt.timestep * 1e3:.1f} ms, cameras {sizes}")
+        # Rates alternate bare and dpl in short rounds (median of each), so that load
+        # on the machine hits both alike.
+        rounds, chunk = 5, args.seconds / 5
+        bare_data = copy_state(scene.model, start_state)
+        steps = [(bare_steps_per_s(scene.model, bare_data, chunk), dpl_steps_per_s(scene, chunk))
+                 for _ in range(rounds)]
+        bare, ours = median(p[0] for p in steps), median(p[1] for p in steps)
         print(f"  physics     bare {bare:9.0f} steps/s   dpl {ours:9.0f} steps/s   ratio {ours / bare:5.2f}")
+        if ours / bare < 1 - OVERHEAD_GOAL:
+            missed.append(f"{name} physics ratio {ours / bare:.2f}")
         for camera, spec in scene.cameras.items():
-            bare_fps = bare_frames_per_s(scene.model, scene.data, camera, spec.render, args.seconds)
-            dpl_fps = dpl_frames_per_s(scene, camera, args.seconds)
+            renderer = mujoco.Renderer(scene.model, *spec.render)
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+            pairs = [(bare_frames_per_s(renderer, scene.data, camera, chunk),
+                      dpl_frames_per_s(scene, camera, chunk)) for _ in range(rounds)]
+            renderer.close()
+            bare_fps, dpl_fps = median(p[0] for p in pairs), median(p[1] for p in pairs)
             print(f"  render {camera:<5} bare {bare_fps:7.0f} frames/s  dpl {dpl_fps:7.0f} frames/s  "
                   f"ratio {dpl_fps / bare_fps:5.2f}")
-        elapsed, steps, ok = expert_episode(scene, position)
+            if dpl_fps / bare_fps < 1 - OVERHEAD_GOAL:
+                missed.append(f"{name} render {camera} ratio {dpl_fps / bare_fps:.2f}")
+        elapsed, controls, ok = expert_episode(scene, position)
         expert = scene.expert()
-        reference = bare_episode(scene.model, steps, expert.steps, scene.cameras)
+        per_command = int(round(1.0 / expert.rate_hz / scene.model.opt.timestep))
+        reference = bare_episode(scene.model, start_state, controls, per_command, scene.cameras)
         overhead = elapsed / reference - 1.0
-        print(f"  expert episode at {position}: {expert.steps} commands, {steps} physics steps, images every step: "
-              f"{elapsed:.2f} s (bare loop {reference:.2f} s, overhead {overhead * 100:+.0f} %), success {ok}")
+        print(f"  expert episode at {position}: {len(controls)} commands, {len(controls) * per_command} physics "
+              f"steps, images every step: {elapsed:.2f} s (bare replay {reference:.2f} s, "
+              f"overhead {overhead * 100:+.0f} %), success {ok}")
         if overhead > OVERHEAD_GOAL:
             missed.append(f"{name} episode overhead {overhead * 100:.0f} % > {OVERHEAD_GOAL * 100:.0f} %")
         if name == "towel" and elapsed > TOWEL_EPISODE_GOAL_S:

@@ -265,8 +265,10 @@ class HandoverScene(Scene):
         }
 
     def _before_step(self, t: float) -> None:
-        self._pose_human(t)
+        # The human's geoms never collide, so its mocap pose matters only when observed
+        # (_observe_state poses it) and at the handover moment: no per-step posing.
         if self._handover is None and t >= self.reach.handover_s:
+            self._pose_human(t)
             mujoco.mj_kinematics(self.model, self.data)
             hand = self.data.site_xpos[self._ee]
             distance = float(np.linalg.norm(hand - self.reach.palm(t)))

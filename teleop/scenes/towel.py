@@ -283,20 +283,22 @@ class TowelScene(Scene):
         home = getattr(self, "home_joints", q.copy())
         jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         rot_weight, damping = 0.3, 0.03
+        regular, identity = damping**2 * np.eye(6), np.eye(len(q))
+        error = np.empty(6)
         for _ in range(iterations):
             d.qpos[self._arm_qpos] = q
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             current = d.site_xmat[self._site].reshape(3, 3)
-            err_pos = position - d.site_xpos[self._site]
-            err_rot = 0.5 * sum(np.cross(current[:, i], rotation[:, i]) for i in range(3))
-            error = np.concatenate([err_pos, rot_weight * err_rot])
-            if np.linalg.norm(error) < 1e-5:
+            error[:3] = position - d.site_xpos[self._site]
+            # orientation error: half the sum of the cross products of matching frame axes
+            error[3:] = (0.5 * rot_weight) * np.cross(current.T, rotation.T).sum(axis=0)
+            if error @ error < 1e-10:
                 break
             mujoco.mj_jacSite(m, d, jacp, jacr, self._site)
             jac = np.vstack([jacp[:, self._arm_dof], rot_weight * jacr[:, self._arm_dof]])
-            inverse = jac.T @ np.linalg.inv(jac @ jac.T + damping**2 * np.eye(6))
-            step = inverse @ error + (np.eye(len(q)) - inverse @ jac) @ (0.1 * (home - q))
+            inverse = np.linalg.solve(jac @ jac.T + regular, jac).T  # = J^T (J J^T + l^2 I)^-1
+            step = inverse @ error + (identity - inverse @ jac) @ (0.1 * (home - q))
             q = np.clip(q + step, self._arm_range[:, 0], self._arm_range[:, 1])
         return q
 
