@@ -25,6 +25,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from teleop.scenes import SCENES, make_scene  # noqa: E402
+from teleop.scenes.rollout import expert_rollout  # noqa: E402
 
 OVERHEAD_GOAL = 0.15
 TOWEL_EPISODE_GOAL_S = 10.0
@@ -79,14 +80,10 @@ def expert_episode(scene, position: str) -> tuple[float, list[tuple[np.ndarray, 
     replay the same motion, with the same contacts, without any dpl code.
     """
     start = time.perf_counter()
-    obs = scene.reset(position, seed=0)
-    expert = scene.expert()
     controls = []
-    for _ in range(expert.steps):
-        scene.command(expert.act(obs))
-        scene.advance(1.0 / expert.rate_hz)
-        obs = scene.observe(images=True)
-        controls.append((scene.data.ctrl.copy(), scene.data.mocap_pos.copy(), scene.data.mocap_quat.copy()))
+    for step, _ in enumerate(expert_rollout(scene, position, seed=0, images=True)):
+        if step:  # after each command step: what the bare loop must apply for the next one
+            controls.append((scene.data.ctrl.copy(), scene.data.mocap_pos.copy(), scene.data.mocap_quat.copy()))
     elapsed = time.perf_counter() - start
     return elapsed, controls, scene.success()
 

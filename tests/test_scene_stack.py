@@ -11,6 +11,7 @@ import pytest
 from dpl_data.errors import SceneError
 from teleop.scenes import Command, make_scene
 from teleop.scenes.cup import CUP_HEIGHT_M, NEST_PITCH_M
+from teleop.scenes.rollout import expert_rollout
 from teleop.scenes.stack import StackScene
 
 LABELS = ("A", "B", "C", "D", "E")
@@ -25,18 +26,9 @@ def scene() -> StackScene:
 
 def run_expert(scene: StackScene, position: str | float, seed: int, steps: int | None = None,
                images: bool = False, before_step=None) -> list[np.ndarray]:
-    """The standard episode loop; returns obs/joints per step."""
-    obs = scene.reset(position, seed)
-    expert = scene.expert()
-    joints = []
-    for k in range(expert.steps if steps is None else steps):
-        if before_step is not None:
-            before_step(k)
-        scene.command(expert.act(obs))
-        scene.advance(1 / expert.rate_hz)
-        obs = scene.observe(images=images)
-        joints.append(obs["obs/joints"])
-    return joints
+    """The standard episode loop; returns obs/joints after each step."""
+    rollout = expert_rollout(scene, position, seed, images=images, steps=steps, on_step=before_step)
+    return [obs["obs/joints"] for obs in rollout][1:]
 
 
 def place_cup(scene: StackScene, name: str, xyz: tuple[float, float, float], tilt_deg: float = 0.0) -> None:

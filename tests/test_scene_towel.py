@@ -9,6 +9,7 @@ import pytest
 
 from dpl_data.errors import SceneError
 from teleop.scenes import Command, make_scene
+from teleop.scenes.rollout import expert_rollout
 from teleop.scenes.towel import BAR_CENTRE_Y_M, LIFT_CLEAR_M, POSITIONS_M, TowelScene
 
 PAPER_OVERLAP_COLUMNS = 41  # paper 001, Sec. III-F
@@ -33,17 +34,13 @@ def stereo_overlap_columns(left: np.ndarray, right: np.ndarray, min_columns: int
 def run_expert(scene: TowelScene, position: str, seed: int, images: bool = False,
                move: str | None = None, steps: int | None = None) -> list[np.ndarray]:
     """The standard episode loop; returns the joint observations."""
-    obs = scene.reset(position, seed)
-    expert = scene.expert()
-    if move is not None:
-        scene.move_object(direction=move, start_s=2.0, duration_s=6.0)
-    joints = [obs["obs/joints"]]
-    for _ in range(expert.steps if steps is None else steps):
-        scene.command(expert.act(obs))
-        scene.advance(1 / expert.rate_hz)
-        obs = scene.observe(images=images)
-        joints.append(obs["obs/joints"])
-    return joints
+
+    def start_moving(step: int) -> None:
+        if move is not None and step == 0:
+            scene.move_object(direction=move, start_s=2.0, duration_s=6.0)
+
+    return [obs["obs/joints"] for obs in expert_rollout(scene, position, seed, images=images, steps=steps,
+                                                        on_step=start_moving)]
 
 
 def test_scene_has_eight_arm_joints_a_gripper_and_a_64px_stereo_pair(scene: TowelScene) -> None:

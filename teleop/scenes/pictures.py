@@ -22,6 +22,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from teleop.scenes import SCENES, make_scene  # noqa: E402
+from teleop.scenes.rollout import expert_rollout  # noqa: E402
 from teleop.scenes.scene import Scene  # noqa: E402
 
 OVERVIEW = "overview"
@@ -42,13 +43,11 @@ def scene_picture(name: str, out: Path, position: str | None = None, seed: int =
     """Write the start/end picture of scene `name`; returns the path and whether the expert succeeded."""
     scene = make_scene(name)
     position = position or ("C" if "C" in scene.positions else next(iter(scene.positions)))
-    obs = scene.reset(position, seed)
-    shots = {"start": ({c: obs[f"obs/images/{c}"] for c in scene.cameras}, _overview(scene))}
+    shots = {}
+    for obs in expert_rollout(scene, position, seed, images=True):
+        if not shots:
+            shots["start"] = ({c: obs[f"obs/images/{c}"] for c in scene.cameras}, _overview(scene))
     expert = scene.expert()
-    for _ in range(expert.steps):
-        scene.command(expert.act(obs))
-        scene.advance(1.0 / expert.rate_hz)
-        obs = scene.observe(images=True)
     success = scene.success()
     shots["end"] = ({c: obs[f"obs/images/{c}"] for c in scene.cameras}, _overview(scene))
     scene.close()
