@@ -2,7 +2,8 @@
 
 Two episodes from the papers: 200 frames of stereo 64x64 (towel, paper 001) and
 450 frames of 65x40 (stack, paper 000). Writing goes through EpisodeWriter one
-frame at a time, as a recorder does, including finish() (fsync + rename); the
+frame at a time, as a recorder does, including finish() (fsync + rename), and
+with append_block (whole arrays, as converters and augmenters write); the
 reference np.save writes one .npy per stream, and is timed with and without an
 fsync so that the ratio compares like with like. Reading loads every stream,
 images included. MCAP export (PNG images) is timed against np.save too.
@@ -94,6 +95,12 @@ def dpl_write(streams: dict[str, np.ndarray], path: Path) -> None:
     writer.finish(success=True)
 
 
+def dpl_write_block(streams: dict[str, np.ndarray], path: Path) -> None:
+    writer = EpisodeWriter(path, {"task": "bench", "rate_hz": 10.0})
+    writer.append_block(streams)
+    writer.finish(success=True)
+
+
 def dpl_read(path: Path) -> None:
     with read_episode(path) as episode:
         for name in episode.streams:
@@ -116,6 +123,7 @@ def bench_case(label: str, streams: dict[str, np.ndarray], work: Path, repeats: 
     bare_write = timed(lambda: h5py_write(streams, bare_path), repeats, lambda: bare_path.unlink(missing_ok=True))
     bare_read = timed(lambda: h5py_read(streams, bare_path), repeats)
     write = timed(lambda: dpl_write(streams, h5_path), repeats, lambda: clear(h5_dir))
+    write_block = timed(lambda: dpl_write_block(streams, h5_path), repeats, lambda: clear(h5_dir))
     read = timed(lambda: dpl_read(h5_path), repeats)
     size = h5_path.stat().st_size / 1e6
     print(f"\n{label}: {megabytes:.1f} MB of arrays, episode file {size:.1f} MB")
@@ -123,6 +131,8 @@ def bench_case(label: str, streams: dict[str, np.ndarray], work: Path, repeats: 
           f"(with fsync {megabytes / ref_write_sync:6.0f} MB/s)")
     print(f"  EpisodeWriter      {megabytes / write:8.0f} MB/s   ratio {ref_write / write:5.2f}x np.save, "
           f"{ref_write_sync / write:5.2f}x np.save+fsync  (goal >= {GOAL_WRITE}x)")
+    print(f"  append_block       {megabytes / write_block:8.0f} MB/s   ratio {ref_write / write_block:5.2f}x "
+          f"np.save, {ref_write_sync / write_block:5.2f}x np.save+fsync  (whole arrays: converters, augment)")
     print(f"  bare h5py write    {megabytes / bare_write:8.0f} MB/s   ratio {ref_write_sync / bare_write:5.2f}x "
           "np.save+fsync  (whole arrays at once, contiguous: the HDF5 floor)")
     print(f"  np.load            {megabytes / ref_read:8.0f} MB/s")

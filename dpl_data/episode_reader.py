@@ -78,19 +78,24 @@ class Episode:
     def __init__(self, path: Path, file: h5py.File) -> None:
         self.path = path
         self._file = file
-        self.attrs = self._read_attrs()
+        found = _decode(file.attrs.get("dpl_format", "none"))
+        if found != FORMAT_VERSION:
+            raise EpisodeFileError(f"{self.path}: not a dpl episode (dpl_format {found}, expected {FORMAT_VERSION})")
+        self._attrs: dict[str, Any] | None = None
         self.streams = self._read_streams()
         self.length = int(file["time"].shape[0])
 
-    def _read_attrs(self) -> dict[str, Any]:
-        raw = {key: _decode(value) for key, value in self._file.attrs.items()}
-        if raw.get("dpl_format") != FORMAT_VERSION:
-            found = raw.get("dpl_format", "none")
-            raise EpisodeFileError(f"{self.path}: not a dpl episode (dpl_format {found}, expected {FORMAT_VERSION})")
-        try:
-            return normalize_attributes({k: v for k, v in raw.items() if k in ATTRIBUTE_TYPES})
-        except SchemaError as exc:
-            raise EpisodeFileError(f"{self.path}: {exc}") from exc
+    @property
+    def attrs(self) -> dict[str, Any]:
+        """The root attributes, read and checked on first use (12 HDF5 attribute reads cost
+        about as much as loading a small episode's data, and a data loader never needs them)."""
+        if self._attrs is None:
+            raw = {key: _decode(value) for key, value in self._file.attrs.items()}
+            try:
+                self._attrs = normalize_attributes({k: v for k, v in raw.items() if k in ATTRIBUTE_TYPES})
+            except SchemaError as exc:
+                raise EpisodeFileError(f"{self.path}: {exc}") from exc
+        return self._attrs
 
     def _read_streams(self) -> dict[str, StreamInfo]:
         # visit() lists names only (10x cheaper than visititems); leaves are the datasets.

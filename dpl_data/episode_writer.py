@@ -218,15 +218,61 @@ class EpisodeWriter:
         raise KeyError(name)
 
     def append_block(self, streams: Mapping[str, np.ndarray]) -> None:
-        """Add many frames at once: name -> (N, ...) arrays, with 'time' among them."""
+        """Add many frames at once: name -> (N, ...) arrays, with 'time' among them.
+
+        Checked as a whole (streams, dtypes, shapes, NaN/Inf, increasing time) and
+        written straight to the file: what converters and augmenters use. A
+        refused block changes nothing.
+        """
+        if self._file is None:
+            raise EpisodeFileError(f"{self.partial}: writer already finished or discarded")
         if "time" not in streams:
             raise SchemaError("block has no 'time' stream")
         length = len(streams["time"])
         for name, values in streams.items():
             if len(values) != length:
                 raise SchemaError(f"{name}: {len(values)} frames, but time has {length}")
-        for i in range(length):
-            self.append({name: values[i] for name, values in streams.items()})
+        if length == 0:
+            return
+        if self._streams is None:  # the first frame fixes the streams, as in append()
+            self.append({name: values[0] for name, values in streams.items()})
+            streams = {name: values[1:] for name, values in streams.items()}
+            length -= 1
+            if length == 0:
+                return
+        if set(streams) != set(self._streams or ()):
+            missing = sorted(set(self._streams or ()) - set(streams))
+            extra = sorted(set(streams) - set(self._streams or ()))
+            raise SchemaError(f"block streams differ from the first frame: missing {missing}, extra {extra}")
+        arrays = {name: self._checked_block(name, np.asarray(values), length) for name, values in streams.items()}
+        time = arrays["time"]
+        if not (time[0] > self._last_time and np.all(np.diff(time) > 0)):
+            raise SchemaError(f"time must increase through the block (after {self._last_time})")
+        self.flush()  # frames buffered by append() go first
+        start, stop = self._written, self._written + length
+        for name in self._streams or ():
+            dataset = self._datasets[name]
+            dataset.resize(stop, axis=0)
+            dataset[start:stop] = arrays[name]
+        self._written = stop
+        self._last_time = float(time[-1])
+        self._file.flush()
+        self._last_flush = _time.monotonic()
+
+    def _checked_block(self, name: str, values: np.ndarray, length: int) -> np.ndarray:
+        shape = self._shapes[name]
+        spec = spec_for(name)
+        if spec.image:
+            if values.dtype != np.uint8 or values.shape[1:] != shape:
+                raise SchemaError(f"{name}: block of {values.dtype} {values.shape[1:]}, expected uint8 {shape}")
+            return values
+        if values.dtype.kind not in "fiub" or values[0].size != int(np.prod(shape, dtype=int)):
+            raise SchemaError(f"{name}: block frames of {values.dtype} {values.shape[1:]}, expected {shape}")
+        values = values.astype(spec.dtype, copy=False).reshape(length, *shape)
+        finite = np.isfinite(values.reshape(length, -1)).all(axis=1)
+        if not finite.all():
+            raise SchemaError(f"{name}: NaN or Inf refused (block frame {int(np.argmin(finite))})")
+        return values
 
     def _flush_due(self) -> bool:
         return _time.monotonic() - self._last_flush >= self.flush_interval_s

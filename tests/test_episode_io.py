@@ -139,3 +139,23 @@ def test_round_trip_over_random_shapes_and_lengths(tmp_path_factory, frames, joi
         assert episode.length == frames
         for name, values in streams.items():
             np.testing.assert_array_equal(episode[name], values)
+
+
+def test_append_block_checks_the_whole_block_and_keeps_order_with_append(tmp_path):
+    streams = synthetic_streams(30, seed=5)
+    writer = EpisodeWriter(tmp_path / "episode_000000.h5", ATTRS)
+    writer.append({name: values[0] for name, values in streams.items()})
+    bad = {name: values[1:10].copy() for name, values in streams.items()}
+    bad["obs/joints"][4, 2] = np.inf
+    with pytest.raises(SchemaError, match="block frame 4"):
+        writer.append_block(bad)
+    late = {name: values[1:10] for name, values in streams.items()}
+    late["time"] = late["time"] - 5.0
+    with pytest.raises(SchemaError, match="time must increase"):
+        writer.append_block(late)
+    writer.append_block({name: values[1:20] for name, values in streams.items()})
+    for i in range(20, 30):
+        writer.append({name: values[i] for name, values in streams.items()})
+    with read_episode(writer.finish()) as episode:
+        for name, values in streams.items():
+            np.testing.assert_array_equal(episode[name], values)
