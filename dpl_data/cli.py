@@ -128,7 +128,13 @@ def _attach_plugins(argv: list[str]) -> None:
     wanted = argv[0] if argv else None
     for name, ep in sorted(plugins.items()):
         if name == wanted:
-            app.add_typer(ep.load(), name=name)
+            plugin = ep.load()
+            commands = plugin.registered_commands
+            if len(commands) == 1 and plugin.registered_callback is None and not plugin.registered_groups:
+                # a one-command plug-in is that command: `dpl record --task towel`, not `dpl record record ...`
+                app.command(name=name, help=commands[0].help)(commands[0].callback)
+            else:
+                app.add_typer(plugin, name=name)
         else:
             app.command(name=name, help=f"(run `dpl {name} --help`; from {ep.value.split(':')[0]})",
                         context_settings={"allow_extra_args": True, "ignore_unknown_options": True},

@@ -59,3 +59,33 @@ def test_help_lists_the_dataset_commands(capsys):
     out = capsys.readouterr().out
     for command in ("info", "view", "repair", "convert"):
         assert command in out
+
+
+def test_a_plugin_command_is_listed_without_import_and_loaded_when_run(monkeypatch, capsys):
+    import typer
+
+    from dpl_data import cli
+
+    loaded = []
+    plugin = typer.Typer()
+
+    @plugin.command()
+    def hello(name: str) -> None:
+        print(f"hello {name}")
+
+    class FakeEntryPoint:
+        name, value = "greet", "fake_module:app"
+
+        def load(self):
+            loaded.append(True)
+            return plugin
+
+    monkeypatch.setattr(cli, "_plugins", lambda: {"greet": FakeEntryPoint()})
+    monkeypatch.setattr(cli, "app", typer.Typer(no_args_is_help=True))
+    cli.app.command()(cli.info)
+    assert cli.main(["--help"]) == 0
+    assert "greet" in capsys.readouterr().out and not loaded
+    monkeypatch.setattr(cli, "app", typer.Typer(no_args_is_help=True))
+    cli.app.command()(cli.info)
+    assert cli.main(["greet", "world"]) == 0
+    assert loaded and "hello world" in capsys.readouterr().out
