@@ -235,11 +235,8 @@ class EpisodeWriter:
         if length == 0:
             return
         if self._streams is None:  # the first frame fixes the streams, as in append()
-            self.append({name: values[0] for name, values in streams.items()})
-            streams = {name: values[1:] for name, values in streams.items()}
-            length -= 1
-            if length == 0:
-                return
+            self._start_streams({name: values[0] for name, values in streams.items()})
+            self._create_datasets()
         if set(streams) != set(self._streams or ()):
             missing = sorted(set(self._streams or ()) - set(streams))
             extra = sorted(set(streams) - set(self._streams or ()))
@@ -248,7 +245,7 @@ class EpisodeWriter:
         time = arrays["time"]
         if not (time[0] > self._last_time and np.all(np.diff(time) > 0)):
             raise SchemaError(f"time must increase through the block (after {self._last_time})")
-        self.flush()  # frames buffered by append() go first
+        self._write_buffered()  # frames buffered by append() go first
         start, stop = self._written, self._written + length
         for name in self._streams or ():
             dataset = self._datasets[name]
@@ -279,6 +276,12 @@ class EpisodeWriter:
 
     def flush(self) -> None:
         """Write the buffered frames as one block and flush the file (readers see them)."""
+        self._write_buffered()
+        assert self._file is not None
+        self._file.flush()
+        self._last_flush = _time.monotonic()
+
+    def _write_buffered(self) -> None:
         assert self._file is not None
         count = self._buffered
         if count:
@@ -289,8 +292,6 @@ class EpisodeWriter:
                 dataset[start:stop] = self._block_rows(name, count)
             self._written = stop
             self._buffered = 0
-        self._file.flush()
-        self._last_flush = _time.monotonic()
 
     def _create_datasets(self) -> None:
         assert self._file is not None and self._streams is not None
@@ -326,7 +327,7 @@ class EpisodeWriter:
             final_attrs["success"] = success
         final_attrs.update(attrs)
         final_attrs = normalize_attributes(final_attrs)
-        self.flush()
+        self._write_buffered()  # close() below flushes
         # Changing an existing attribute is allowed in SWMR mode, so the file never
         # leaves it (a kill here still leaves a readable partial).
         for key, value in final_attrs.items():
