@@ -186,8 +186,9 @@ class Dataset:
     def new_episode(self, attrs: Mapping[str, Any], **writer_options: Any) -> EpisodeWriter:
         """A writer for the next episode; finishing it adds it to the manifest."""
         attrs = {"task": self.task, "rate_hz": self.rate_hz, **attrs}
-        path = self.root / EPISODES / episode_filename(self.next_index())
-        return EpisodeWriter(path, attrs, on_finish=self.add_episode, **writer_options)
+        with self.lock():  # picking the number and creating its .partial is one step for two recorders
+            path = self.root / EPISODES / episode_filename(self.next_index())
+            return EpisodeWriter(path, attrs, on_finish=self.add_episode, **writer_options)
 
     def add_episode(self, path: str | os.PathLike[str], split: str = "train") -> dict[str, Any]:
         """Enter a finished episode file into the manifest (it must lie in `episodes/`)."""

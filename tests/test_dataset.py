@@ -76,3 +76,17 @@ def test_episodes_of_another_task_or_shape_are_refused(synthetic_dataset):
 def test_create_refuses_an_existing_dataset(synthetic_dataset):
     with pytest.raises(DatasetError, match="exists already"):
         Dataset.create(synthetic_dataset.root, "towel", 10.0)
+
+
+def test_two_writers_get_different_episode_numbers(synthetic_dataset):
+    first = synthetic_dataset.new_episode({"position": "A"})
+    second = Dataset(synthetic_dataset.root).new_episode({"position": "C"})
+    assert first.path != second.path
+    for writer in (second, first):
+        writer.append({"obs/joints": np.zeros(8), "obs/gripper": [0.0], "obs/ee_pos": [0, 0, 0],
+                       "action/joints": np.zeros(8), "action/gripper": [0.0],
+                       "obs/images/left": np.zeros((64, 64, 3), np.uint8),
+                       "obs/images/right": np.zeros((64, 64, 3), np.uint8)}, time=0.0)
+        writer.finish()
+    files = [e["file"] for e in Dataset(synthetic_dataset.root).episodes]
+    assert files[-2:] == ["episodes/episode_000004.h5", "episodes/episode_000003.h5"]
