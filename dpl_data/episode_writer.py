@@ -10,7 +10,8 @@ Frames are buffered and written in blocks (h5py costs ~0.3 ms per resize+write,
 so one frame at a time reaches only a few percent of `np.save`); a block is
 written when it holds `block_frames` frames (by default as many as fit in
 4 MiB, 16 to 256) or when `flush_interval_s` has passed since the last flush,
-whichever comes first.
+whichever comes first. The interval is checked when a frame arrives (a
+recorder appends at its fixed rate); call `flush()` to force one.
 """
 
 from __future__ import annotations

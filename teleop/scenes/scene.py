@@ -15,6 +15,7 @@ import json
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import cv2
@@ -93,7 +94,7 @@ class Scene(ABC):
 
     name: str = ""
     joint_names: tuple[str, ...] = ()
-    positions: Mapping[str, float] = {}  # label -> value [m]
+    positions: Mapping[str, float] = MappingProxyType({})  # label -> value [m]; subclasses set their own
     default_rate_hz: float = 10.0
     backdrop_geoms: tuple[str, ...] = ("backdrop",)
 
