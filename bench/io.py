@@ -28,6 +28,7 @@ import numpy as np
 from dpl_data import storage_layout
 from dpl_data.episode_reader import read_episode
 from dpl_data.episode_writer import EpisodeWriter
+from dpl_data.mcap_export import write_episode_mcap
 from dpl_data.synthetic import synthetic_streams
 
 GOAL_WRITE = 0.5
@@ -142,22 +143,21 @@ def bench_case(label: str, streams: dict[str, np.ndarray], work: Path, repeats: 
           f"(goal >= {GOAL_READ}x)")
     result = {"write_ratio": ref_write_sync / write, "write_ratio_nosync": ref_write / write,
               "read_ratio": ref_read / read, "bare_read_ratio": ref_read / bare_read}
-    try:
-        from dpl_data.mcap_export import export_episode  # noqa: F401
-    except ImportError:
-        return result
     mcap_path = work / "episode_000000.mcap"
     export = timed(lambda: _mcap_export(h5_path, mcap_path), repeats, lambda: mcap_path.unlink(missing_ok=True))
     print(f"  MCAP export (PNG)  {megabytes / export:8.0f} MB/s   ratio {ref_write / export:5.2f}x np.save, "
-          f"file {mcap_path.stat().st_size / 1e6:.1f} MB")
-    result["mcap_ratio"] = ref_write / export
+          f"{ref_write_sync / export:5.2f}x np.save+fsync, file {mcap_path.stat().st_size / 1e6:.1f} MB")
+    export_jpeg = timed(lambda: _mcap_export(h5_path, mcap_path, 90), repeats,
+                        lambda: mcap_path.unlink(missing_ok=True))
+    print(f"  MCAP export (JPEG) {megabytes / export_jpeg:8.0f} MB/s   ratio {ref_write / export_jpeg:5.2f}x np.save, "
+          f"file {mcap_path.stat().st_size / 1e6:.1f} MB (quality 90)")
+    result["mcap_ratio"] = ref_write_sync / export
     return result
 
 
-def _mcap_export(h5_path: Path, mcap_path: Path) -> None:
-    from dpl_data.mcap_export import export_episode
-
-    export_episode(h5_path, mcap_path)
+def _mcap_export(h5_path: Path, mcap_path: Path, jpeg_quality: int | None = None) -> None:
+    with read_episode(h5_path) as episode:
+        write_episode_mcap(episode, mcap_path, jpeg_quality=jpeg_quality)
 
 
 def bench_layouts(streams: dict[str, np.ndarray], work: Path, repeats: int) -> None:
