@@ -14,7 +14,6 @@ Usage: python bench/io.py [--repeats 5] [--layouts]   (--layouts also times othe
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import statistics
 import sys
@@ -27,7 +26,7 @@ import numpy as np
 
 from dpl_data import storage_layout
 from dpl_data.episode_reader import read_episode
-from dpl_data.episode_writer import EpisodeWriter
+from dpl_data.episode_writer import EpisodeWriter, fsync_path
 from dpl_data.mcap_export import write_episode_mcap
 from dpl_data.synthetic import synthetic_streams
 
@@ -51,18 +50,12 @@ def timed(fn: Callable[[], object], repeats: int, setup: Callable[[], object] | 
     return statistics.median(times)
 
 
-def fsync_file(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    os.fsync(fd)
-    os.close(fd)
-
-
 def npy_save(streams: dict[str, np.ndarray], folder: Path, sync: bool) -> None:
     for name, values in streams.items():
         path = folder / (name.replace("/", "_") + ".npy")
         np.save(path, values)
         if sync:
-            fsync_file(path)
+            fsync_path(path)
 
 
 def npy_load(streams: dict[str, np.ndarray], folder: Path) -> None:
@@ -77,7 +70,7 @@ def h5py_write(streams: dict[str, np.ndarray], path: Path) -> None:
     with h5py.File(path, "w") as f:
         for name, values in streams.items():
             f.create_dataset(name, data=values)
-    fsync_file(path)
+    fsync_path(path)
 
 
 def h5py_read(streams: dict[str, np.ndarray], path: Path) -> None:

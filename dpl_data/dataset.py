@@ -23,8 +23,9 @@ from typing import Any
 import numpy as np
 
 from dpl_data.episode_reader import Episode, read_episode
-from dpl_data.episode_writer import EpisodeWriter, fsync_dir
+from dpl_data.episode_writer import EpisodeWriter, fsync_path
 from dpl_data.errors import DatasetError, DplError
+from dpl_data.schema import stream_difference
 
 MANIFEST = "dataset.json"
 LOCK = ".lock"
@@ -38,6 +39,16 @@ def episode_filename(index: int) -> str:
     return f"episode_{index:06d}.h5"
 
 
+def next_episode_index(episodes_dir: Path) -> int:
+    """One past the highest episode number in `episodes_dir`: finished, partial or being salvaged."""
+    numbers = [-1]
+    for path in episodes_dir.glob("*episode_*.h5*"):
+        match = re.fullmatch(r"\.?episode_(\d+)\.h5(\..+)?", path.name)
+        if match:
+            numbers.append(int(match.group(1)))
+    return max(numbers) + 1
+
+
 def write_json_atomic(path: Path, content: Mapping[str, Any]) -> None:
     """Write JSON so that a reader sees the old file or the new one, never half of one."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".tmp")
@@ -48,7 +59,7 @@ def write_json_atomic(path: Path, content: Mapping[str, Any]) -> None:
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
-        fsync_dir(path.parent)
+        fsync_path(path.parent)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -160,13 +171,8 @@ class Dataset:
         return sorted(p for p in (self.root / EPISODES).glob("episode_*.h5") if EPISODE_NAME.match(p.name))
 
     def next_index(self) -> int:
-        """One past the highest episode number on disk (finished or partial)."""
-        indices = [-1]
-        for path in [*self.finished_files(), *self.partials()]:
-            match = re.search(r"episode_(\d+)\.h5", path.name)
-            if match:
-                indices.append(int(match.group(1)))
-        return max(indices) + 1
+        """One past the highest episode number on disk (finished, partial or being salvaged)."""
+        return next_episode_index(self.root / EPISODES)
 
     # --- writing ------------------------------------------------------------------
 
@@ -214,10 +220,9 @@ class Dataset:
         expected = self.manifest.get("streams") or {}
         if expected:
             found = _streams_of(episode)
-            missing = sorted(set(expected) - set(found))
-            extra = sorted(set(found) - set(expected))
-            if missing or extra:
-                raise DatasetError(f"{episode.path}: streams differ from the dataset: missing {missing}, extra {extra}")
+            difference = stream_difference(expected, found)
+            if difference:
+                raise DatasetError(f"{episode.path}: streams differ from the dataset: {difference}")
             for name, info in expected.items():
                 if info["shape"] != found[name]["shape"]:
                     raise DatasetError(f"{episode.path}: {name} has shape {found[name]['shape']}, "
@@ -277,11 +282,10 @@ class Dataset:
             with read_episode(path) as episode:
                 if not first_attrs:
                     first_attrs, streams = dict(episode.attrs), _streams_of(episode)
-                elif set(_streams_of(episode)) != set(streams):
-                    missing = sorted(set(streams) - set(_streams_of(episode)))
-                    extra = sorted(set(_streams_of(episode)) - set(streams))
-                    raise DatasetError(f"{path}: streams differ from {files[0].name}: missing {missing}, "
-                                       f"extra {extra}")
+                else:
+                    difference = stream_difference(streams, episode.streams)
+                    if difference:
+                        raise DatasetError(f"{path}: streams differ from {files[0].name}: {difference}")
                 entries.append(_entry_for(episode, file, splits.get(file, "train")))
         manifest = {k: v for k, v in old.items() if k not in ("episodes", "streams")}
         manifest.update({

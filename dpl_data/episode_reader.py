@@ -48,25 +48,26 @@ class StreamInfo:
         if self._names is None:
             width = self.shape[-1] if self.shape else 1
             raw = self.dataset.attrs.get("names")
-            self._names = list(_decode(raw)) if raw is not None else spec_for(self.name).default_names(width)
+            self._names = list(decode_attribute(raw)) if raw is not None else spec_for(self.name).default_names(width)
         return self._names
 
     @property
     def unit(self) -> str:
         if self._unit is None:
             raw = self.dataset.attrs.get("unit")
-            self._unit = str(_decode(raw)) if raw is not None else spec_for(self.name).unit
+            self._unit = str(decode_attribute(raw)) if raw is not None else spec_for(self.name).unit
         return self._unit
 
     def __repr__(self) -> str:
         return f"StreamInfo({self.name!r}, shape={self.shape}, dtype={self.dtype})"
 
 
-def _decode(value: Any) -> Any:
+def decode_attribute(value: Any) -> Any:
+    """An HDF5 attribute as plain Python: bytes to str, numpy scalars and arrays to Python values."""
     if isinstance(value, bytes):
         return value.decode()
     if isinstance(value, np.ndarray):
-        return [_decode(v) for v in value.tolist()]
+        return [decode_attribute(v) for v in value.tolist()]
     if isinstance(value, np.generic):
         return value.item()
     return value
@@ -78,7 +79,7 @@ class Episode:
     def __init__(self, path: Path, file: h5py.File) -> None:
         self.path = path
         self._file = file
-        found = _decode(file.attrs.get("dpl_format", "none"))
+        found = decode_attribute(file.attrs.get("dpl_format", "none"))
         if found != FORMAT_VERSION:
             raise EpisodeFileError(f"{self.path}: not a dpl episode (dpl_format {found}, expected {FORMAT_VERSION})")
         self._attrs: dict[str, Any] | None = None
@@ -90,7 +91,7 @@ class Episode:
         """The root attributes, read and checked on first use (12 HDF5 attribute reads cost
         about as much as loading a small episode's data, and a data loader never needs them)."""
         if self._attrs is None:
-            raw = {key: _decode(value) for key, value in self._file.attrs.items()}
+            raw = {key: decode_attribute(value) for key, value in self._file.attrs.items()}
             try:
                 self._attrs = normalize_attributes({k: v for k, v in raw.items() if k in ATTRIBUTE_TYPES})
             except SchemaError as exc:
@@ -162,7 +163,7 @@ class Episode:
         """The HDF5 attributes of one stream (names, unit, camera fovy/pos/quat)."""
         if name not in self.streams:
             raise EpisodeFileError(f"{self.path}: no stream {name!r}")
-        return {key: _decode(value) for key, value in self.streams[name].dataset.attrs.items()}
+        return {key: decode_attribute(value) for key, value in self.streams[name].dataset.attrs.items()}
 
     def numeric(self) -> dict[str, np.ndarray]:
         """Every non-image stream, loaded."""

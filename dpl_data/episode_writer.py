@@ -28,7 +28,7 @@ import h5py
 import numpy as np
 
 from dpl_data.errors import EpisodeFileError, SchemaError
-from dpl_data.schema import coerce_frame, is_image, normalize_attributes, spec_for
+from dpl_data.schema import coerce_frame, is_image, normalize_attributes, spec_for, stream_difference
 from dpl_data.storage_layout import layout_for
 
 PARTIAL_SUFFIX = ".partial"
@@ -54,8 +54,8 @@ def now_iso() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
-def fsync_dir(path: Path) -> None:
-    """Make a rename in `path` durable."""
+def fsync_path(path: Path) -> None:
+    """fsync a file, or a directory (which makes a rename in it durable), by its path."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -151,9 +151,7 @@ class EpisodeWriter:
             self._start_streams(frame)
             self._create_datasets()
         elif len(frame) != len(self._streams) or any(name not in frame for name in self._streams):
-            missing = sorted(set(self._streams) - set(frame))
-            extra = sorted(set(frame) - set(self._streams))
-            raise SchemaError(f"frame streams differ from the first frame: missing {missing}, extra {extra}")
+            raise SchemaError(f"frame streams differ from the first frame: {stream_difference(self._streams, frame)}")
         t = float(frame["time"])
         if not t > self._last_time:  # also refuses NaN
             raise SchemaError(f"time must increase: {t} after {self._last_time}")
@@ -238,21 +236,15 @@ class EpisodeWriter:
         if self._streams is None:  # the first frame fixes the streams, as in append()
             self._start_streams({name: values[0] for name, values in streams.items()})
             self._create_datasets()
-        if set(streams) != set(self._streams or ()):
-            missing = sorted(set(self._streams or ()) - set(streams))
-            extra = sorted(set(streams) - set(self._streams or ()))
-            raise SchemaError(f"block streams differ from the first frame: missing {missing}, extra {extra}")
+        difference = stream_difference(self._streams or (), streams)
+        if difference:
+            raise SchemaError(f"block streams differ from the first frame: {difference}")
         arrays = {name: self._checked_block(name, np.asarray(values), length) for name, values in streams.items()}
         time = arrays["time"]
         if not (time[0] > self._last_time and np.all(np.diff(time) > 0)):
             raise SchemaError(f"time must increase through the block (after {self._last_time})")
         self._write_buffered()  # frames buffered by append() go first
-        start, stop = self._written, self._written + length
-        for name in self._streams or ():
-            dataset = self._datasets[name]
-            dataset.resize(stop, axis=0)
-            dataset[start:stop] = arrays[name]
-        self._written = stop
+        self._write_rows(arrays.__getitem__, length)
         self._last_time = float(time[-1])
         self._file.flush()
         self._last_flush = _time.monotonic()
@@ -284,15 +276,18 @@ class EpisodeWriter:
 
     def _write_buffered(self) -> None:
         assert self._file is not None
-        count = self._buffered
-        if count:
-            start, stop = self._written, self._written + count
-            for name in self._streams or ():  # sorted: "time" is written last (repair relies on it)
-                dataset = self._datasets[name]
-                dataset.resize(stop, axis=0)
-                dataset[start:stop] = self._block_rows(name, count)
-            self._written = stop
+        if self._buffered:
+            self._write_rows(lambda name: self._block_rows(name, self._buffered), self._buffered)
             self._buffered = 0
+
+    def _write_rows(self, rows: Callable[[str], np.ndarray], count: int) -> None:
+        """Extend every dataset by `count` frames, `rows(name)` giving each stream's (count, ...) array."""
+        start, stop = self._written, self._written + count
+        for name in self._streams or ():  # sorted: "time" is written last (repair relies on it)
+            dataset = self._datasets[name]
+            dataset.resize(stop, axis=0)
+            dataset[start:stop] = rows(name)
+        self._written = stop
 
     def _create_datasets(self) -> None:
         assert self._file is not None and self._streams is not None
@@ -336,17 +331,13 @@ class EpisodeWriter:
                 self._file.attrs[key] = value
         self._file.close()
         self._file = None
-        fd = os.open(self.partial, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        fsync_path(self.partial)
         try:
             os.link(self.partial, self.path)  # fails rather than overwrite a finished episode
         except FileExistsError as exc:
             raise EpisodeFileError(f"{self.path}: appeared while writing; partial kept at {self.partial}") from exc
         os.unlink(self.partial)
-        fsync_dir(self.path.parent)
+        fsync_path(self.path.parent)
         if self._on_finish is not None:
             self._on_finish(self.path)
         return self.path

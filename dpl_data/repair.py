@@ -18,7 +18,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from dpl_data.dataset import EPISODES, Dataset, episode_filename
+from dpl_data.dataset import EPISODES, Dataset, episode_filename, next_episode_index
+from dpl_data.episode_reader import decode_attribute
 from dpl_data.episode_writer import PARTIAL_SUFFIX, EpisodeWriter, final_path
 from dpl_data.errors import DatasetError
 from dpl_data.hdf5_superblock import clear_write_flags
@@ -85,10 +86,9 @@ def salvage_partial(partial: Path, target: Path) -> int:
         length, datasets = _consistent_prefix(file)
         if length == 0:
             return 0
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v.item() if isinstance(v, np.generic) else v)
-                 for k, v in file.attrs.items() if k in ATTRIBUTE_TYPES}
+        attrs = {k: decode_attribute(v) for k, v in file.attrs.items() if k in ATTRIBUTE_TYPES}
         attrs.update(success=False, source="repair")
-        names = {n: [x.decode() if isinstance(x, bytes) else str(x) for x in d.attrs["names"]]
+        names = {n: [str(x) for x in decode_attribute(d.attrs["names"])]
                  for n, d in datasets.items() if "names" in d.attrs and n != "time"}
         cameras = {}
         for name, dataset in datasets.items():
@@ -136,7 +136,7 @@ def repair_dataset(root: str | os.PathLike[str], drop_partial: bool = False) -> 
         work = partial if partial.name.endswith(SALVAGE_SUFFIX) else partial.with_name(
             partial.name.removesuffix(PARTIAL_SUFFIX) + SALVAGE_SUFFIX)
         os.replace(partial, work)
-        target = final if not final.exists() else episodes_dir / episode_filename(_next_free(episodes_dir))
+        target = final if not final.exists() else episodes_dir / episode_filename(next_episode_index(episodes_dir))
         frames = salvage_partial(work, target)
         work.unlink()
         if frames:
@@ -155,8 +155,3 @@ def repair_dataset(root: str | os.PathLike[str], drop_partial: bool = False) -> 
     report.episodes = len(dataset.manifest["episodes"])
     return report
 
-
-def _next_free(episodes_dir: Path) -> int:
-    numbers = [int(p.name.split("_")[1].split(".")[0]) for p in episodes_dir.glob("episode_*.h5")]
-    numbers += [int(p.name.split("_")[1].split(".")[0]) for p in episodes_dir.glob(".episode_*.h5.*")]
-    return max(numbers, default=-1) + 1

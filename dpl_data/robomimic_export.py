@@ -32,6 +32,7 @@ import h5py
 import numpy as np
 
 from dpl_data.episode_reader import Episode, read_episode
+from dpl_data.episode_writer import fsync_path
 from dpl_data.errors import ConversionError
 from dpl_data.schema import camera_of, is_image
 
@@ -174,11 +175,7 @@ def export_robomimic(
     try:
         result = _write_file(handle, episodes, out, action_streams, next_obs, progress)
         handle.close()
-        fd = os.open(partial, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        fsync_path(partial)
         os.replace(partial, out)
     finally:
         handle.close()

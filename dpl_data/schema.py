@@ -66,6 +66,14 @@ STREAMS: dict[str, StreamSpec] = {
 }
 
 
+def stream_difference(expected: object, found: object) -> str | None:
+    """'missing [...], extra [...]' between two collections of stream names, or None if they agree."""
+    expected, found = set(expected), set(found)  # type: ignore[call-overload]
+    if expected == found:
+        return None
+    return f"missing {sorted(expected - found)}, extra {sorted(found - expected)}"
+
+
 def image_spec(name: str) -> StreamSpec:
     return StreamSpec(name, np.dtype(np.uint8), "RGB", width=None, image=True)
 
