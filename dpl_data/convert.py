@@ -23,7 +23,7 @@ from pathlib import Path
 from dpl_data.dataset import EPISODE_NAME, EPISODES, MANIFEST, Dataset, episode_filename, open_dataset
 from dpl_data.episode_reader import read_episode
 from dpl_data.episode_writer import EpisodeWriter
-from dpl_data.errors import ConversionError
+from dpl_data.errors import ConversionError, SchemaError
 from dpl_data.mcap_export import check_jpeg_quality, write_episode_mcap
 from dpl_data.mcap_import import McapInfo, import_mcap_episode, read_mcap_info
 from dpl_data.robomimic_export import export_robomimic
@@ -144,8 +144,11 @@ def _copy_episodes(source: _Source, root: Path, progress: Progress | None) -> li
             writer = EpisodeWriter(target, episode.attrs, names=names, camera_info=cameras,
                                    on_finish=lambda p, s=split: dataset.add_episode(p, split=s or "train"))
             try:
-                for frame in episode.iter_frames():
-                    writer.append(frame)
+                try:
+                    writer.copy_from({name: info.dataset for name, info in episode.streams.items()},
+                                     episode.length)
+                except SchemaError as exc:  # NaN or Inf in the source: name the file it came from
+                    raise ConversionError(f"{path}: {exc}") from exc
                 written.append(writer.finish())
             except BaseException:
                 writer.discard()

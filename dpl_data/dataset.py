@@ -167,9 +167,6 @@ class Dataset:
     def partials(self) -> list[Path]:
         return sorted((self.root / EPISODES).glob(".*.h5.partial"))
 
-    def finished_files(self) -> list[Path]:
-        return sorted(p for p in (self.root / EPISODES).glob("episode_*.h5") if EPISODE_NAME.match(p.name))
-
     def next_index(self) -> int:
         """One past the highest episode number on disk (finished, partial or being salvaged)."""
         return next_episode_index(self.root / EPISODES)

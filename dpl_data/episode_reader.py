@@ -8,7 +8,6 @@ when loaded; images stay on disk until asked for, frame by frame or whole.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -168,15 +167,6 @@ class Episode:
     def numeric(self) -> dict[str, np.ndarray]:
         """Every non-image stream, loaded."""
         return {name: self[name] for name in self.numeric_streams}
-
-    def iter_frames(self) -> Iterator[dict[str, np.ndarray]]:
-        """Frame dicts (all streams, images included), one at a time."""
-        numeric = self.numeric()
-        images = {name: self.streams[name].dataset for name in self.streams if is_image(name)}
-        for i in range(self.length):
-            frame = {name: values[i] for name, values in numeric.items()}
-            frame.update({name: dataset[i] for name, dataset in images.items()})
-            yield frame
 
     def size_bytes(self) -> int:
         return os.path.getsize(self.path)

@@ -249,6 +249,13 @@ class EpisodeWriter:
         self._file.flush()
         self._last_flush = _time.monotonic()
 
+    def copy_from(self, sources: Mapping[str, Any], length: int, block_frames: int = 256) -> None:
+        """Copy the first `length` frames of sliceable streams (h5py datasets, arrays) in blocks,
+        reading one block at a time: how repair and HDF5-to-HDF5 conversion copy an episode."""
+        for start in range(0, length, block_frames):
+            stop = min(start + block_frames, length)
+            self.append_block({name: source[start:stop] for name, source in sources.items()})
+
     def _checked_block(self, name: str, values: np.ndarray, length: int) -> np.ndarray:
         shape = self._shapes[name]
         spec = spec_for(name)

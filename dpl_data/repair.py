@@ -95,12 +95,9 @@ def salvage_partial(partial: Path, target: Path) -> int:
             if is_image(name):
                 info = {k: dataset.attrs[k] for k in ("fovy", "pos", "quat") if k in dataset.attrs}
                 cameras[name.rsplit("/", 1)[-1]] = {k: np.asarray(v).tolist() for k, v in info.items()}
-        writer = EpisodeWriter(target, attrs, names=names, camera_info=cameras, block_frames=256)
+        writer = EpisodeWriter(target, attrs, names=names, camera_info=cameras)
         try:
-            step = 256
-            for start in range(0, length, step):
-                stop = min(start + step, length)
-                writer.append_block({name: dataset[start:stop] for name, dataset in datasets.items()})
+            writer.copy_from(datasets, length)
             writer.finish()
         except BaseException:
             writer.discard()
