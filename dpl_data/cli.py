@@ -108,7 +108,8 @@ def convert(src: Annotated[Path, typer.Argument(help="dataset dir, episode .h5, 
 
     from dpl_data.convert import convert as run_convert
 
-    with Progress(transient=True, console=Console(stderr=True)) as bar:
+    # A progress bar only on a terminal: elsewhere rich leaves a blank line before any error.
+    with Progress(transient=True, console=Console(stderr=True), disable=not sys.stderr.isatty()) as bar:
         task = bar.add_task(f"{src.name} -> {to}", total=None)
         report = run_convert(src, to, out, jpeg_quality=jpeg_quality,
                              progress=lambda done, total: bar.update(task, completed=done, total=total))

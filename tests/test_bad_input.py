@@ -39,6 +39,7 @@ def assert_refused(capsys, args, watched: list[Path], must_not_exist: Path | Non
     assert code == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("dpl: error: "), err
+    assert err == lines[0] + "\n", repr(err)  # nothing before or after the line, not even a blank one
     assert "Traceback" not in err
     assert match.lower() in lines[0].lower(), lines[0]
     assert {str(p): tree_hashes(p) for p in watched if p.exists()} == before
