@@ -74,3 +74,17 @@ def test_observation_keys_are_episode_stream_names(scene):
     for name, value in obs.items():
         spec = spec_for(name)  # raises for a name outside the episode contract
         assert value.dtype == spec.dtype
+
+
+def test_reset_switches_an_enabled_obstacle_off_again():
+    scene = make_scene("towel")
+    scene.reset("C", seed=0)
+    compiled = [array.copy() for array in scene._contact_arrays()]
+    scene.perturb("obstacle")
+    body = scene.model.geom_bodyid[scene._obstacle]
+    assert scene.model.geom_contype[scene._obstacle] == 1 and scene.model.body_contype[body] == 1
+    scene.reset("C", seed=0)
+    for array, before in zip(scene._contact_arrays(), compiled, strict=True):
+        np.testing.assert_array_equal(array, before)
+    assert scene.model.geom_rgba[scene._obstacle, 3] == 0.0
+    scene.close()

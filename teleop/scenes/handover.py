@@ -302,9 +302,7 @@ class HandoverScene(Scene):
     def _set_obstacle(self, pos: np.ndarray, size: np.ndarray, visible: bool) -> None:
         geom = self._obstacle
         self.model.geom_pos[geom] = pos
-        self.model.geom_size[geom] = size
-        self.model.geom_rbound[geom] = float(np.linalg.norm(size))
-        self.model.geom_aabb[geom] = np.concatenate([np.zeros(3), size])
+        self._resize_box(geom, size)
         self.model.geom_rgba[geom, 3] = 1.0 if visible else 0.0
 
 

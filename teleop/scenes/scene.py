@@ -116,6 +116,7 @@ class Scene(ABC):
         self._light_ambient = model.light_ambient.copy()
         self._geom_rgba = model.geom_rgba.copy()
         self._geom_matid = model.geom_matid.copy()
+        self._contact_flags = [array.copy() for array in self._contact_arrays()]
         self.position_label = ""
         self.position_value = 0.0
         self.seed = 0
@@ -140,6 +141,8 @@ class Scene(ABC):
         self.model.light_ambient[:] = self._light_ambient
         self.model.geom_rgba[:] = self._geom_rgba
         self.model.geom_matid[:] = self._geom_matid
+        for array, compiled in zip(self._contact_arrays(), self._contact_flags, strict=True):
+            array[:] = compiled
         self._visual = _VisualState()
         self._reset_state(self.position_value, self.rng)
         mujoco.mj_forward(self.model, self.data)
@@ -295,6 +298,38 @@ class Scene(ABC):
     def add_obstacle(self, **params: Any) -> None:
         """Put an obstacle into the workspace (scene-specific parameters)."""
         raise SceneError(f"{self.name}: obstacle is not offered by this scene")
+
+    # --- changing geoms at run time (the model cannot gain geoms without recompiling) ---
+
+    def _contact_arrays(self) -> tuple[np.ndarray, ...]:
+        m = self.model
+        return m.geom_contype, m.geom_conaffinity, m.body_contype, m.body_conaffinity
+
+    def _set_collisions(self, geom: int, contype: int, conaffinity: int) -> None:
+        """Switch a geom's contacts; reset restores the compiled flags.
+
+        The broad phase filters bodies by the union of their geoms' flags, which
+        the compiler stored per body, so the body's flags follow.
+        """
+        m = self.model
+        m.geom_contype[geom], m.geom_conaffinity[geom] = contype, conaffinity
+        body = m.geom_bodyid[geom]
+        geoms = np.flatnonzero(m.geom_bodyid == body)
+        m.body_contype[body] = np.bitwise_or.reduce(m.geom_contype[geoms])
+        m.body_conaffinity[body] = np.bitwise_or.reduce(m.geom_conaffinity[geoms])
+
+    def _resize_box(self, geom: int, half_size: np.ndarray) -> None:
+        """Give a box geom new half sizes [m] with the bounds the broad phase uses.
+
+        A body holding only this geom also gets its bounding-volume root updated.
+        """
+        m = self.model
+        m.geom_size[geom] = half_size
+        m.geom_rbound[geom] = float(np.linalg.norm(half_size))
+        m.geom_aabb[geom] = np.concatenate([np.zeros(3), half_size])
+        body = m.geom_bodyid[geom]
+        if m.body_geomnum[body] == 1 and m.body_bvhadr[body] >= 0:
+            m.bvh_aabb[m.body_bvhadr[body]] = m.geom_aabb[geom]
 
     # --- what subclasses provide --------------------------------------------------
 

@@ -106,7 +106,6 @@ class StackScene(Scene):
     # --- the protocol -------------------------------------------------------------
 
     def _reset_state(self, position: float, rng: np.random.Generator) -> None:
-        self._hide_obstacle()
         q = self.inverse_kinematics(HOME_EE_YZ_M)
         self.data.qpos[self._joint_qpos] = q
         self.data.ctrl[self._arm_act] = q
@@ -282,25 +281,11 @@ class StackScene(Scene):
             raise SceneError(f"stack: obstacle must stand on the table (|x| <= 0.3, -0.7 <= y <= 0.5), "
                              f"got x = {x}, y = {y}")
         g = self._obstacle
-        body = self.model.geom_bodyid[g]
-        self.model.geom_size[g] = half
-        self.model.geom_rbound[g] = float(np.linalg.norm(half))
-        self.model.geom_aabb[g] = np.concatenate([np.zeros(3), half])
-        self.model.bvh_aabb[self.model.body_bvhadr[body]] = self.model.geom_aabb[g]
-        self.data.mocap_pos[self.model.body_mocapid[body]] = (x, y, half[2])
+        self._resize_box(g, half)
+        self.data.mocap_pos[self.model.body_mocapid[self.model.geom_bodyid[g]]] = (x, y, half[2])
         self.model.geom_rgba[g] = (*self._obstacle_rgba[:3], 1.0)
-        self._set_obstacle_contacts(1, 3)
+        self._set_collisions(g, 1, 3)
         mujoco.mj_forward(self.model, self.data)
-
-    def _hide_obstacle(self) -> None:
-        self.model.geom_rgba[self._obstacle, 3] = 0.0
-        self._set_obstacle_contacts(0, 0)
-
-    def _set_obstacle_contacts(self, contype: int, conaffinity: int) -> None:
-        # The compiled model keeps per-body copies of the flags for its broadphase.
-        body = self.model.geom_bodyid[self._obstacle]
-        self.model.geom_contype[self._obstacle] = self.model.body_contype[body] = contype
-        self.model.geom_conaffinity[self._obstacle] = self.model.body_conaffinity[body] = conaffinity
 
     def params(self) -> dict[str, Any]:
         """Base parameters plus the constructor's, so `make_scene("stack", ...)` rebuilds this scene."""

@@ -146,7 +146,6 @@ class TowelScene(Scene):
                              f"TOWEL_GRID expects {TOWEL_GRID[0] * TOWEL_GRID[1]}")
         self._obstacle = m.geom("obstacle").id
         self._ik_data = mujoco.MjData(m)
-        self._body_contype, self._body_conaffinity = m.body_contype.copy(), m.body_conaffinity.copy()
         self.home_joints = self.solve_ik(HOME_EE_M, GRASP_ROT, seed=np.array([0, -0.3, 0, 0, -1.3, 0, -1.6, 0.0]))
         self._settled_qpos, self._settled_qvel = self._settle()
         self._rest_vertices = self._vertices_at(self._settled_qpos)
@@ -188,11 +187,7 @@ class TowelScene(Scene):
         d.ctrl[self._hanger_act] = position
         self._arm_target = self.home_joints.copy()
         self._motion = None
-        self._obstacle_params = None
-        self.model.geom_contype[self._obstacle] = 0
-        self.model.geom_conaffinity[self._obstacle] = 0
-        self.model.body_contype[:] = self._body_contype
-        self.model.body_conaffinity[:] = self._body_conaffinity
+        self._obstacle_params = None  # the base reset has switched its contacts off again
 
     def _apply_command(self, action: Command) -> None:
         if action.joints is not None:
@@ -333,17 +328,10 @@ class TowelScene(Scene):
         pos_arr, size_arr = np.asarray(pos, dtype=float), np.asarray(size, dtype=float)
         if pos_arr.shape != (3,) or size_arr.shape != (3,) or np.any(size_arr <= 0) or np.any(size_arr > 0.3):
             raise SceneError(f"towel: obstacle needs pos (3,) and size (3,) in (0, 0.3] m, got {pos}, {size}")
-        m = self.model
-        m.geom_pos[self._obstacle] = pos_arr
-        m.geom_size[self._obstacle] = size_arr
-        m.geom_rgba[self._obstacle, 3] = 1.0
-        m.geom_contype[self._obstacle] = 1
-        m.geom_conaffinity[self._obstacle] = 1
-        body = m.geom_bodyid[self._obstacle]  # the broad phase filters bodies by their geoms' union
-        m.body_contype[body] |= 1
-        m.body_conaffinity[body] |= 1
-        m.geom_rbound[self._obstacle] = np.linalg.norm(size_arr)  # broad phase uses the bounds
-        m.geom_aabb[self._obstacle, 3:] = size_arr
+        self.model.geom_pos[self._obstacle] = pos_arr
+        self._resize_box(self._obstacle, size_arr)
+        self.model.geom_rgba[self._obstacle, 3] = 1.0
+        self._set_collisions(self._obstacle, 1, 1)
         self._obstacle_params = {"pos": pos_arr.tolist(), "size": size_arr.tolist()}
 
     def params(self) -> dict[str, Any]:
