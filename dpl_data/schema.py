@@ -7,6 +7,7 @@ so a file that one of them accepts the others accept too. See DESIGN.md,
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -177,6 +178,9 @@ ATTRIBUTE_TYPES: dict[str, type] = {
     "source": str,
     "created": str,
     "scene": str,
+    # JSON object of what made a derived episode, so it can be regenerated (augment/derivation.py
+    # documents the keys: kind, parent, speed, warp seed and knots, filter sigma and unit); "{}" if recorded.
+    "derivation": str,
 }
 
 ATTRIBUTE_DEFAULTS: dict[str, Any] = {
@@ -189,6 +193,7 @@ ATTRIBUTE_DEFAULTS: dict[str, Any] = {
     "speed": 1.0,
     "source": "record",
     "scene": "{}",
+    "derivation": "{}",
 }
 
 
@@ -216,4 +221,10 @@ def normalize_attributes(attrs: Mapping[str, Any]) -> dict[str, Any]:
         raise SchemaError(f"episode attribute 'rate_hz' must be > 0, got {out['rate_hz']}")
     if not np.isfinite(out["speed"]) or out["speed"] <= 0:
         raise SchemaError(f"episode attribute 'speed' must be > 0, got {out['speed']}")
+    try:
+        derivation_ok = isinstance(json.loads(out["derivation"]), dict)
+    except ValueError:
+        derivation_ok = False
+    if not derivation_ok:
+        raise SchemaError(f"episode attribute 'derivation' must be a JSON object, got {out['derivation'][:60]!r}")
     return out
