@@ -117,6 +117,44 @@ def convert(src: Annotated[Path, typer.Argument(help="dataset dir, episode .h5, 
         typer.echo(line)
 
 
+@app.command()
+def segment(dataset: Annotated[Path | None, typer.Argument(help="a dataset directory (default: the one written "
+                                                                "last under ./data or $DPL_DATA)")] = None,
+            window: Annotated[int, typer.Option("--window", help="input window NX [frames]")] = 10,
+            target_window: Annotated[int | None, typer.Option(help="target window NY [frames] (default NX)")] = None,
+            stride: Annotated[int, typer.Option(help="frames between window starts")] = 1,
+            target_offset: Annotated[int, typer.Option(help="frames the targets start after the inputs")] = 0,
+            inputs: Annotated[str | None, typer.Option(help="input streams, comma-separated (default: "
+                                                            "obs/human/palm,obs/human/elbow, else obs/joints)")] = None,
+            targets: Annotated[str, typer.Option(help="target streams, comma-separated")] = "obs/joints",
+            split: Annotated[str | None, typer.Option(help="only episodes of this split (default all)")] = None,
+            normalize: Annotated[bool, typer.Option(help="min-max normalize over the training split")] = True,
+            out_range: Annotated[str, typer.Option("--range", help="normalized range LOW,HIGH")] = "0,1",
+            out: Annotated[Path, typer.Option("--out", help="the windows .h5 to write (must not exist)")] = ...,
+            ) -> None:
+    """Sliding windows as in paper 002, eq. (2): T - NX + 1 per episode at stride 1, normalized."""
+    from dpl_data.data_root import dataset_or_latest
+    from dpl_data.dataset import open_dataset
+    from dpl_data.segment import default_streams, segment_to_file
+
+    path, picked = dataset_or_latest(dataset)
+    source = open_dataset(path)
+    if picked:
+        typer.echo(f"dataset: {path} (the one written last under the data root)")
+    try:
+        low, high = (float(v) for v in out_range.split(","))
+    except ValueError:
+        raise DplError(f"--range: {out_range!r} is not LOW,HIGH (e.g. 0,1 or -1,1)") from None
+    default_inputs, _ = default_streams(source)
+    report = segment_to_file(source, out, [s.strip() for s in inputs.split(",")] if inputs else default_inputs,
+                             [s.strip() for s in targets.split(",")], window, target_window, stride,
+                             target_offset, split, normalize, (low, high))
+    typer.echo(f"wrote {report.out}: {report.windows} windows from {report.episodes} episodes, inputs "
+               f"{report.input_width} wide, targets {report.target_width} wide"
+               + (f"; normalization of {', '.join(report.fitted)} fitted on the training split and stored in "
+                  f"{source.root / 'dataset.json'}" if report.fitted else ""))
+
+
 # --- plug-ins -------------------------------------------------------------------------
 
 def _plugins() -> dict[str, Any]:

@@ -98,7 +98,8 @@ def make_windows(arrays_in: Sequence[np.ndarray], arrays_out: Sequence[np.ndarra
                    np.concatenate(episodes), np.concatenate(starts))
 
 
-def _stream_columns(dataset: Dataset, names: Sequence[str], role: str) -> None:
+def check_streams(dataset: Dataset, names: Sequence[str], role: str) -> None:
+    """Refuse names that are not numeric streams of the dataset, listing the ones it has."""
     known = dataset.manifest.get("streams", {})
     if not names:
         raise DatasetError(f"{dataset.root}: no {role} streams given")
@@ -127,8 +128,8 @@ def segment_dataset(dataset: Dataset, inputs: Sequence[str], targets: Sequence[s
     `episode` in the result indexes the manifest's episode list. Streams with a
     range in `normalization` are normalized before cutting; the others stay raw.
     """
-    _stream_columns(dataset, inputs, "input")
-    _stream_columns(dataset, targets, "target")
+    check_streams(dataset, inputs, "input")
+    check_streams(dataset, targets, "target")
     span = max(nx, offset + ny)
     arrays_in, arrays_out, ids = [], [], []
     for index, entry in enumerate(dataset.episodes):
