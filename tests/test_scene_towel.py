@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from augment.stereo import match_pair
 from dpl_data.errors import SceneError
 from teleop.scenes import Command, make_scene
 from teleop.scenes.rollout import expert_rollout
@@ -23,12 +24,8 @@ def scene() -> TowelScene:
 
 
 def stereo_overlap_columns(left: np.ndarray, right: np.ndarray, min_columns: int = 16) -> int:
-    """Paper 001's method (Fig. 2): slide the right image over the left one column at a time
-    and keep the overlap width whose overlapping region has the smallest MSE."""
-    left, right = left.astype(np.float64), right.astype(np.float64)
-    width = left.shape[1]
-    errors = {k: np.mean((left[:, width - k:] - right[:, :k]) ** 2) for k in range(min_columns, width + 1)}
-    return min(errors, key=errors.get)
+    """Paper 001's method (Fig. 2), as `dpl calibrate-stereo` runs it: horizontal shifts only."""
+    return match_pair(left, right, min_columns, max_vertical_px=0).overlap_px
 
 
 def run_expert(scene: TowelScene, position: str, seed: int, images: bool = False,
