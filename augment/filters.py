@@ -16,7 +16,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from augment.stream_kinds import StreamKind, kind_of
 
@@ -25,6 +24,8 @@ TRUNCATE_SIGMAS = 4.0  # the kernel reaches 4 sigma either side (scipy's default
 
 def gaussian_filter_stream(values: np.ndarray, sigma_frames: float) -> np.ndarray:
     """(T, D) -> (T, D) of the same dtype, smoothed along time with sigma in frames (> 0)."""
+    from scipy.ndimage import gaussian_filter1d  # 0.4 s to import: only workers that filter pay it
+
     smoothed = gaussian_filter1d(values.astype(np.float64), sigma_frames, axis=0, mode="nearest",
                                  truncate=TRUNCATE_SIGMAS)
     return smoothed.astype(values.dtype)

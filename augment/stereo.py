@@ -107,14 +107,14 @@ def calibrate_stereo(dataset: Dataset, left: str = "left", right: str = "right",
                      frames: int = DEFAULT_SAMPLE_FRAMES, min_columns: int | None = None,
                      max_vertical_px: int = DEFAULT_MAX_VERTICAL_PX) -> StereoCalibration:
     """Match a sample of frames of cameras `left` and `right`; the median shift and its spread."""
+    entries = dataset.episodes
+    if not entries:
+        raise DatasetError(f"{dataset.root}: no episodes to calibrate on")
     cameras = sorted(n.split("/", 2)[2] for n in dataset.manifest.get("streams", {}) if n.startswith("obs/images/"))
     missing = [c for c in (left, right) if c not in cameras]
     if missing or left == right:
         raise StereoError(f"{dataset.root}: calibrate-stereo needs two cameras --left {left} --right {right}; "
                           f"the dataset has {', '.join(cameras) or 'no cameras'}")
-    entries = dataset.episodes
-    if not entries:
-        raise DatasetError(f"{dataset.root}: no episodes to calibrate on")
     if frames < 1:
         raise StereoError(f"--frames must be >= 1, got {frames}")
     matches = []

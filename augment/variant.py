@@ -6,7 +6,7 @@ see dpl_data/schema.py), from which `Variant.from_derivation` makes the same
 variant again:
 
     {"kind": "speed" | "time_warp",
-     "parent": {"dataset": "towel", "file": "episodes/episode_000003.h5", "created": "..."},
+     "parent": {"dataset": "towel", "file": "episodes/episode_000003.h5", "split": "train", "created": "..."},
      "speed": 0.5,                        # speed: the factor; time_warp: the mean speed
      "length": 400, "parent_length": 200,
      "warp": {"seed": [0, 3, 1], "knot_frames": [...], "knot_speeds": [...],

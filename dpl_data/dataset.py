@@ -195,19 +195,25 @@ class Dataset:
 
     def add_episode(self, path: str | os.PathLike[str], split: str = "train") -> dict[str, Any]:
         """Enter a finished episode file into the manifest (it must lie in `episodes/`)."""
-        path = Path(path)
-        file = f"{EPISODES}/{path.name}"
-        self.episode_path(file)
+        return self.add_episodes([path], [split])[0]
+
+    def add_episodes(self, paths: list[str | os.PathLike[str]], splits: list[str]) -> list[dict[str, Any]]:
+        """Enter several finished episodes, in order, with one manifest write (what bulk writers use)."""
+        files = [f"{EPISODES}/{Path(path).name}" for path in paths]
+        for file in files:
+            self.episode_path(file)
         with self.lock():
             self.manifest = self._load_manifest(self.root / MANIFEST)
-            with read_episode(self.root / file) as episode:
-                self._check_matches(episode)
-                entry = _entry_for(episode, file, split)
-                if not self.manifest["streams"]:
-                    self.manifest["streams"] = _streams_of(episode)
-            self.manifest["episodes"] = [e for e in self.manifest["episodes"] if e["file"] != file] + [entry]
+            entries = []
+            for file, split in zip(files, splits, strict=True):
+                with read_episode(self.root / file) as episode:
+                    self._check_matches(episode)
+                    entries.append(_entry_for(episode, file, split))
+                    if not self.manifest["streams"]:
+                        self.manifest["streams"] = _streams_of(episode)
+            self.manifest["episodes"] = [e for e in self.manifest["episodes"] if e["file"] not in files] + entries
             write_json_atomic(self.root / MANIFEST, self.manifest)
-        return entry
+        return entries
 
     def _check_matches(self, episode: Episode) -> None:
         if episode.attrs["task"] != self.task:
