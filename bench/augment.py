@@ -16,7 +16,12 @@ Goals (issue 7): 2 workers at least 1.8x of 1 worker; 1 worker at least 0.8x
 of the reference. Run on a quiet machine: `uptime` is printed first, since a
 shared machine depresses the 2-worker figure.
 
-Usage: python bench/augment.py [--episodes 30] [--frames 200] [--repeats 2]
+The job writes about 390 MB (fsynced) per run; on a disk that is the bound,
+for both worker counts and for the reference with np.save + fsync alike.
+`--dir /dev/shm` writes to memory instead (fsync costs nothing there), which
+shows how the job itself scales with workers.
+
+Usage: python bench/augment.py [--episodes 30] [--frames 200] [--repeats 2] [--dir DIR]
 """
 
 from __future__ import annotations
@@ -77,9 +82,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=30)
     parser.add_argument("--frames", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--dir", type=Path, default=None,
+                        help="where to write (default: the system's temp dir; /dev/shm takes the disk out)")
     args = parser.parse_args()
     print(f"load average (1, 5, 15 min): {os.getloadavg()}; {os.cpu_count()} CPUs")
-    work = Path(tempfile.mkdtemp(prefix="dpl-bench-augment-"))
+    work = Path(tempfile.mkdtemp(prefix="dpl-bench-augment-", dir=args.dir))
+    print(f"writing under {work}")
     try:
         source = make_synthetic_dataset(work / "source", episodes=args.episodes, frames=args.frames,
                                         cameras={"left": (64, 64), "right": (64, 64)})
