@@ -76,3 +76,25 @@ def test_the_windows_file_round_trips_and_is_never_overwritten(synthetic_dataset
     with pytest.raises(WindowError, match="exists already"):
         write_windows(windows, path)
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["w.h5"]  # no temporary left behind
+
+
+def test_dpl_segment_writes_counted_normalized_windows_and_stores_the_ranges(synthetic_dataset: Dataset,
+                                                                             tmp_path, capsys) -> None:
+    from dpl_data.cli import main
+    from dpl_data.normalization import load_normalization
+
+    out = tmp_path / "w.h5"
+    code = main(["segment", str(synthetic_dataset.root), "--window", "10", "--target-window", "5", "--stride", "3",
+                 "--inputs", "obs/ee_pos,obs/gripper", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    windows, meta, ranges = read_windows(out)
+    assert len(windows) == 3 * 7  # starts 0, 3, ..., 18 in each 30-frame episode (18 + 10 <= 30 < 21 + 10)
+    assert windows.start.tolist()[:7] == [0, 3, 6, 9, 12, 15, 18]
+    assert meta["input_names"] == ["x", "y", "z", "gripper"] and meta["nx"] == 10 and meta["ny"] == 5
+    assert [e["split"] for e in meta["episodes"]] == ["train"] * 3
+    stored = load_normalization(Dataset(synthetic_dataset.root))
+    assert set(stored) == set(ranges) == {"obs/ee_pos", "obs/gripper", "obs/joints"}
+    with synthetic_dataset.open_episode(1) as episode:
+        k = int(np.flatnonzero((windows.episode == 1) & (windows.start == 9))[0])
+        assert np.allclose(ranges["obs/joints"].invert(windows.targets[k]), episode["obs/joints"][9:14], atol=1e-6)
+    assert "21 windows from 3 episodes" in capsys.readouterr().out
