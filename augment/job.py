@@ -39,8 +39,8 @@ from dpl_data.errors import DatasetError
 from dpl_data.schema import camera_of, is_image
 
 Progress = Callable[[int, int], None]
-MANIFEST_KEYS_KEPT = ("stereo",)
-MANIFEST_INTERVAL_S = 1.0  # camera geometry survives resampling; normalization must be refitted
+MANIFEST_KEYS_KEPT = ("stereo",)  # camera geometry survives resampling; normalization must be refitted
+MANIFEST_INTERVAL_S = 1.0  # the parent rewrites dataset.json at most this often
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,6 @@ from dataclasses import dataclass
 
 from dpl_data.errors import DplError
 
-PAPER_002_SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5)
-
 
 class AugmentError(DplError):
     """Bad augmentation options, or a dataset augment cannot work on."""
