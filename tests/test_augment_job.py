@@ -85,3 +85,31 @@ def test_without_a_dataset_it_takes_the_one_written_last_and_says_so(small_datas
     assert first == f"dataset: {small_dataset.root} (the one written last under the data root)"
     out = Dataset(tmp_path / "data" / "towel-aug")
     assert [e["length"] for e in out.episodes] == [12, 12, 12, 12]
+
+
+def test_a_killed_augment_loses_no_finished_episode_and_repair_enters_them(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from dpl_data.repair import repair_dataset
+
+    source = make_synthetic_dataset(tmp_path / "src", episodes=40, frames=20, cameras={"left": (32, 32)})
+    out = tmp_path / "aug"
+    process = subprocess.Popen([sys.executable, "-m", "dpl_data.cli", "augment", str(source.root), "--speeds",
+                                "0.25,0.5,2", "--out", str(out)], stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(list((out / "episodes").glob("episode_*.h5"))) < 12:
+        time.sleep(0.01)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    finished = sorted((out / "episodes").glob("episode_*.h5"))
+    assert 12 <= len(finished) < 160, "the job was not killed mid-way"
+    for path in finished:
+        with read_episode(path) as episode:  # every finished file is complete
+            assert episode.length in (20, 80, 40, 10)
+    in_manifest = {e["file"] for e in Dataset(out).episodes}
+    assert in_manifest <= {f"episodes/{p.name}" for p in finished}
+    report = repair_dataset(out)
+    assert report.episodes == len(list((out / "episodes").glob("episode_*.h5"))) >= len(finished)
