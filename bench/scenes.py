@@ -25,7 +25,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from teleop.scenes import SCENES, make_scene  # noqa: E402
-from teleop.scenes.rollout import expert_rollout  # noqa: E402
+from teleop.scenes.rollout import expert_episode  # noqa: E402
 
 OVERHEAD_GOAL = 0.15
 TOWEL_EPISODE_GOAL_S = 10.0
@@ -73,7 +73,7 @@ def dpl_frames_per_s(scene, camera: str, seconds: float) -> float:
     return frames / (time.perf_counter() - start)
 
 
-def expert_episode(scene, position: str) -> tuple[float, list[tuple[np.ndarray, ...]], bool]:
+def timed_expert_episode(scene, position: str) -> tuple[float, list[tuple[np.ndarray, ...]], bool]:
     """Seconds for one expert episode with images every step, the controls it applied, and success.
 
     The controls (ctrl and mocap poses after each command step) let the bare loop
@@ -81,9 +81,9 @@ def expert_episode(scene, position: str) -> tuple[float, list[tuple[np.ndarray, 
     """
     start = time.perf_counter()
     controls = []
-    for step, _ in enumerate(expert_rollout(scene, position, seed=0, images=True)):
-        if step:  # after each command step: what the bare loop must apply for the next one
-            controls.append((scene.data.ctrl.copy(), scene.data.mocap_pos.copy(), scene.data.mocap_quat.copy()))
+    for _ in expert_episode(scene, position, seed=0, images=True):
+        # after the command, before the advance: what the bare loop applies for this period
+        controls.append((scene.data.ctrl.copy(), scene.data.mocap_pos.copy(), scene.data.mocap_quat.copy()))
     elapsed = time.perf_counter() - start
     return elapsed, controls, scene.success()
 
@@ -146,7 +146,7 @@ def main() -> int:
                   f"ratio {dpl_fps / bare_fps:5.2f}")
             if dpl_fps / bare_fps < 1 - OVERHEAD_GOAL:
                 missed.append(f"{name} render {camera} ratio {dpl_fps / bare_fps:.2f}")
-        elapsed, controls, ok = expert_episode(scene, position)
+        elapsed, controls, ok = timed_expert_episode(scene, position)
         expert = scene.expert()
         per_command = int(round(1.0 / expert.rate_hz / scene.model.opt.timestep))
         reference = bare_episode(scene.model, start_state, controls, per_command, scene.cameras)

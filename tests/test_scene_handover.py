@@ -9,7 +9,7 @@ from dpl_data.errors import SceneError
 from teleop.scenes import Command, make_scene
 from teleop.scenes.handover import HANDOVER_TOLERANCE_M, HandoverScene
 from teleop.scenes.handover_expert import HOLD_S
-from teleop.scenes.rollout import expert_rollout
+from teleop.scenes.rollout import expert_episode
 
 
 @pytest.fixture(scope="module")
@@ -21,8 +21,8 @@ def scene() -> HandoverScene:
 def run_expert(scene: HandoverScene, position: str | float, seed: int, speed: float | None = None,
                images: bool = False, steps: int | None = None, on_step=None) -> np.ndarray:
     """The standard episode loop; returns the measured joints (T, 7)."""
-    return np.array([obs["obs/joints"] for obs in expert_rollout(
-        scene, position, seed, images=images, steps=steps, on_step=on_step, speed=speed)])
+    return np.array([frame.obs["obs/joints"] for frame in expert_episode(
+        scene, position, seed, images=images, frames=steps, on_step=on_step, speed=speed)])
 
 
 def test_scene_declares_baxter_arm_three_tasks_and_50_hz(scene: HandoverScene) -> None:

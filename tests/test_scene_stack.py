@@ -11,8 +11,8 @@ import pytest
 from dpl_data.errors import SceneError
 from teleop.scenes import Command, make_scene
 from teleop.scenes.cup import CUP_HEIGHT_M, NEST_PITCH_M
-from teleop.scenes.rollout import expert_rollout
-from teleop.scenes.stack import StackScene
+from teleop.scenes.rollout import expert_episode
+from teleop.scenes.stack import PAPER_RENDER_HW, StackScene
 
 LABELS = ("A", "B", "C", "D", "E")
 
@@ -26,9 +26,9 @@ def scene() -> StackScene:
 
 def run_expert(scene: StackScene, position: str | float, seed: int, steps: int | None = None,
                images: bool = False, before_step=None) -> list[np.ndarray]:
-    """The standard episode loop; returns obs/joints after each step."""
-    rollout = expert_rollout(scene, position, seed, images=images, steps=steps, on_step=before_step)
-    return [obs["obs/joints"] for obs in rollout][1:]
+    """The standard episode loop; returns obs/joints of each frame."""
+    rollout = expert_episode(scene, position, seed, images=images, frames=steps, on_step=before_step)
+    return [frame.obs["obs/joints"] for frame in rollout]
 
 
 def place_cup(scene: StackScene, name: str, xyz: tuple[float, float, float], tilt_deg: float = 0.0) -> None:
@@ -51,8 +51,9 @@ def build_pyramid_by_hand(scene: StackScene, centre: float = -0.13) -> None:
 
 
 def test_scene_has_paper_camera_sizes_positions_and_arm_joints(scene: StackScene) -> None:
-    assert scene.cameras["head"].render == (400, 650)
+    assert scene.cameras["head"].render == (160, 260)  # 4x the stored size, area-resampled
     assert scene.cameras["head"].store == (40, 65)
+    assert PAPER_RENDER_HW == (400, 650)
     assert scene.joint_names == ("shoulder", "elbow", "wrist")
     values = [scene.positions[label] for label in LABELS]
     assert np.allclose(np.diff(values), 0.1)
@@ -131,8 +132,8 @@ def test_same_seed_and_commands_give_identical_trajectories(scene: StackScene) -
 def test_expert_lifts_the_top_cup_off_the_stack_by_friction(scene: StackScene) -> None:
     obs = scene.reset("E", 1)
     expert = scene.expert()
-    for _ in range(int(expert._ends[3] * expert.rate_hz) + 5):  # legs: over, down, close, lift
-        scene.command(expert.act(obs))
+    for k in range(int(expert._ends[3] * expert.rate_hz) + 5):  # legs: over, down, close, lift
+        scene.command(expert.act(obs, k / expert.rate_hz))
         scene.advance(1 / expert.rate_hz)
         obs = scene.observe(images=False)
     bottom, middle, top = scene.cup_names

@@ -9,7 +9,7 @@ import pytest
 
 from dpl_data.errors import SceneError
 from teleop.scenes import Command, make_scene
-from teleop.scenes.rollout import expert_rollout
+from teleop.scenes.rollout import expert_episode
 from teleop.scenes.towel import BAR_CENTRE_Y_M, LIFT_CLEAR_M, POSITIONS_M, TowelScene
 
 PAPER_OVERLAP_COLUMNS = 41  # paper 001, Sec. III-F
@@ -39,8 +39,8 @@ def run_expert(scene: TowelScene, position: str, seed: int, images: bool = False
         if move is not None and step == 0:
             scene.move_object(direction=move, start_s=2.0, duration_s=6.0)
 
-    return [obs["obs/joints"] for obs in expert_rollout(scene, position, seed, images=images, steps=steps,
-                                                        on_step=start_moving)]
+    return [frame.obs["obs/joints"] for frame in expert_episode(scene, position, seed, images=images, frames=steps,
+                                                                on_step=start_moving)]
 
 
 def test_scene_has_eight_arm_joints_a_gripper_and_a_64px_stereo_pair(scene: TowelScene) -> None:
@@ -135,8 +135,8 @@ def test_expert_pinches_the_towel_and_lifts_it_clear_at_c(scene: TowelScene) -> 
 def test_reaching_and_lifting_with_open_fingers_is_no_success(scene: TowelScene) -> None:
     obs = scene.reset("C", 0)
     expert = scene.expert()
-    for _ in range(expert.steps):
-        command = expert.act(obs)
+    for k in range(expert.steps):
+        command = expert.act(obs, k / expert.rate_hz)
         scene.command(Command(joints=command.joints, gripper=0.0))
         scene.advance(1 / expert.rate_hz)
         obs = scene.observe(images=False)

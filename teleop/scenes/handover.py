@@ -49,7 +49,8 @@ import mujoco
 import numpy as np
 
 from dpl_data.errors import SceneError
-from teleop.scenes.handover_expert import ArmIK, HandoverExpert
+from teleop.scenes.arm_ik import ArmIK
+from teleop.scenes.handover_expert import HandoverExpert, hand_rotation
 from teleop.scenes.human import HumanBody, ReachTrajectory, draw_body
 from teleop.scenes.scene import CameraSpec, Command, Expert, Scene
 
@@ -82,8 +83,11 @@ class HandoverScene(Scene):
     name = "handover"
     joint_names = JOINTS
     positions = {label: centre[1] for label, centre in TASK_CENTRES_M.items()}
+    training_positions = ("1", "2", "3")  # paper 002 trains on every task
     default_rate_hz = RATE_HZ
     backdrop_geoms = ("backdrop", "backdrop_side")
+    ee_site = "ee"
+    initial_gripper = 1.0  # the baton is held from the start
 
     def __init__(self, speed: float | None = 1.0, image_size: tuple[int, int] = (96, 128)) -> None:
         self.speed_setting = None if speed is None else _check_speed(speed)
@@ -110,15 +114,16 @@ class HandoverScene(Scene):
         self.reach: ReachTrajectory | None = None
         self._handover: tuple[float, bool] | None = None  # (hand-palm distance [m], baton held)
         self._speed_override: float | None = None
-        self.reset("1", 0)  # a valid trial from the start, so observe() works before any reset
+        self.reset("1", 0, images=False)  # a valid trial from the start, so observe() works before any reset
 
     # --- the protocol -------------------------------------------------------------
 
-    def reset(self, position: str | float = "1", seed: int = 0, speed: float | None = None) -> dict[str, np.ndarray]:
+    def reset(self, position: str | float = "1", seed: int = 0, images: bool = True,
+              speed: float | None = None) -> dict[str, np.ndarray]:
         """Start a trial of task `position` ("1", "2", "3" or a lateral y [m]); `speed` overrides
         the constructor's for this trial."""
         self._speed_override = None if speed is None else _check_speed(speed)
-        return super().reset(position, seed)
+        return super().reset(position, seed, images)
 
     def resolve_position(self, position: str | float) -> tuple[str, float]:
         label, value = super().resolve_position(position)
@@ -156,7 +161,7 @@ class HandoverScene(Scene):
         target = np.asarray(target, dtype=np.float64)
         approach = target - self.data.xpos[self._mount]
         q_init = HOME_Q if q_init is None else q_init
-        return self._ik.solve(target, approach, q_init, posture=HOME_Q)
+        return self._ik.solve(target, hand_rotation(approach), q_init, posture=HOME_Q)
 
     def params(self) -> dict[str, Any]:
         """Base parameters plus the trial's speed and the drawn person and reach."""
@@ -251,6 +256,9 @@ class HandoverScene(Scene):
         lower, upper = self.model.actuator_ctrlrange[self._arm_ctrl].T
         self.data.ctrl[self._arm_ctrl] = np.clip(self.data.ctrl[self._arm_ctrl], lower, upper)
 
+    def _servo_targets(self) -> np.ndarray:
+        return self.data.ctrl[self._arm_ctrl].copy()
+
     def _observe_state(self) -> dict[str, np.ndarray]:
         self._pose_human(self.time)
         mujoco.mj_kinematics(self.model, self.data)  # positions at this instant, not one step ago
@@ -263,6 +271,9 @@ class HandoverScene(Scene):
             "obs/human/palm": palm,
             "obs/human/elbow": self.body.elbow(palm),
         }
+
+    def _step_hook_active(self) -> bool:
+        return self._handover is None  # until the handover moment is recorded
 
     def _before_step(self, t: float) -> None:
         # The human's geoms never collide, so its mocap pose matters only when observed

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from teleop.scenes.min_jerk import QuinticSegment
+
 # Where the person stands: the right shoulder [m], world frame. The shoulder sits 1.40 m
 # high (an adult of about 1.70 m, Winter 2009 anthropometry: 0.818 x stature) and 1.14 m
 # in front of the robot's torso, 0.19 m to the robot's left of the person's midline.
@@ -86,44 +88,6 @@ def draw_body(rng: np.random.Generator) -> HumanBody:
     upper = UPPER_ARM_M + rng.uniform(-ARM_SPREAD_M, ARM_SPREAD_M)
     fore = FOREARM_M + rng.uniform(-ARM_SPREAD_M, ARM_SPREAD_M)
     return HumanBody(shoulder=shoulder, upper_arm_m=float(upper), forearm_m=float(fore))
-
-
-class QuinticSegment:
-    """p(t) from (p0, v0, a0) at t0 to rest at p1 at t1; minimum jerk when v0 = a0 = 0.
-
-    A retargeted reach starts from the palm's current velocity and acceleration, so the
-    path stays smooth (continuous to the second derivative) through the change.
-    """
-
-    def __init__(self, t0: float, t1: float, p0: np.ndarray, p1: np.ndarray,
-                 v0: np.ndarray | None = None, a0: np.ndarray | None = None) -> None:
-        if not t1 > t0:
-            raise ValueError(f"segment needs t1 > t0, got {t0} .. {t1}")
-        p0 = np.asarray(p0, dtype=np.float64)
-        self.t0, self.t1 = float(t0), float(t1)
-        self.p1 = np.asarray(p1, dtype=np.float64)
-        v0 = np.zeros_like(p0) if v0 is None else np.asarray(v0, dtype=np.float64)
-        a0 = np.zeros_like(p0) if a0 is None else np.asarray(a0, dtype=np.float64)
-        span = self.t1 - self.t0
-        delta = self.p1 - p0
-        c3 = (20 * delta - 12 * v0 * span - 3 * a0 * span**2) / (2 * span**3)
-        c4 = (-30 * delta + 16 * v0 * span + 3 * a0 * span**2) / (2 * span**4)
-        c5 = (12 * delta - 6 * v0 * span - a0 * span**2) / (2 * span**5)
-        self._coef = np.stack([p0, v0, a0 / 2, c3, c4, c5])  # (6, D)
-
-    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Position, velocity and acceleration at `t`; at rest before t0 and after t1."""
-        if t >= self.t1:
-            zero = np.zeros_like(self.p1)
-            return self.p1.copy(), zero, zero.copy()
-        tau = max(t - self.t0, 0.0)
-        c = self._coef
-        p = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
-        v = c[1] + tau * (2 * c[2] + tau * (3 * c[3] + tau * (4 * c[4] + tau * 5 * c[5])))
-        a = 2 * c[2] + tau * (6 * c[3] + tau * (12 * c[4] + tau * 20 * c[5]))
-        if t < self.t0:
-            return p, np.zeros_like(p), np.zeros_like(p)
-        return p, v, a
 
 
 class ReachTrajectory:

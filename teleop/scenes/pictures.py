@@ -22,7 +22,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from teleop.scenes import SCENES, make_scene  # noqa: E402
-from teleop.scenes.rollout import expert_rollout  # noqa: E402
+from teleop.scenes.rollout import expert_episode  # noqa: E402
 from teleop.scenes.scene import Scene  # noqa: E402
 
 OVERVIEW = "overview"
@@ -44,12 +44,12 @@ def scene_picture(name: str, out: Path, position: str | None = None, seed: int =
     scene = make_scene(name)
     position = position or ("C" if "C" in scene.positions else next(iter(scene.positions)))
     shots = {}
-    for obs in expert_rollout(scene, position, seed, images=True):
+    for _ in expert_episode(scene, position, seed, images=False):
         if not shots:
-            shots["start"] = ({c: obs[f"obs/images/{c}"] for c in scene.cameras}, _overview(scene))
+            shots["start"] = ({c: scene.render(c) for c in scene.cameras}, _overview(scene))
     expert = scene.expert()
     success = scene.success()
-    shots["end"] = ({c: obs[f"obs/images/{c}"] for c in scene.cameras}, _overview(scene))
+    shots["end"] = ({c: scene.render(c) for c in scene.cameras}, _overview(scene))
     scene.close()
 
     has_overview = shots["start"][1] is not None

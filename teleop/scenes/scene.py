@@ -44,14 +44,21 @@ class Command:
         for name in ("joints", "ee_pos"):
             value = getattr(self, name)
             if value is not None:
-                array = np.asarray(value, dtype=np.float64).reshape(-1)
+                try:
+                    array = np.asarray(value, dtype=np.float64).reshape(-1)
+                except (TypeError, ValueError) as exc:
+                    raise SceneError(f"command {name} must be numbers [rad or m], got {value!r}") from exc
                 if not np.all(np.isfinite(array)):
                     raise SceneError(f"command {name} holds NaN or Inf: {array}")
                 object.__setattr__(self, name, array)
         if self.gripper is not None:
-            if not np.isfinite(self.gripper) or not 0.0 <= float(self.gripper) <= 1.0:
+            try:
+                gripper = float(self.gripper)
+            except (TypeError, ValueError) as exc:
+                raise SceneError(f"command gripper must be a number in [0, 1], got {self.gripper!r}") from exc
+            if not np.isfinite(gripper) or not 0.0 <= gripper <= 1.0:
                 raise SceneError(f"command gripper must lie in [0, 1], got {self.gripper}")
-            object.__setattr__(self, "gripper", float(self.gripper))
+            object.__setattr__(self, "gripper", gripper)
 
 
 @dataclass(frozen=True)
@@ -66,16 +73,30 @@ class CameraSpec:
 class Expert(ABC):
     """A scripted demonstrator: slow, careful, with small seeded variation between trials.
 
-    `act` is called once per command step, in order, starting right after
-    `Scene.reset`; the expert may read the scene's true state (it is a script).
+    Time-based: `act(obs, t)` gives the command to send at command time `t` [s]
+    since `Scene.reset`, so the same motion comes out at any command rate
+    (10 Hz demonstrations, a 70 Hz oracle). Calls come in increasing `t`,
+    starting at 0 right after the reset; the expert may read the scene's true
+    state (it is a script).
+
+    rate_hz: the paper's demonstration rate [Hz]; duration_s: the demonstration's length [s].
     """
 
     rate_hz: float
-    steps: int
+    duration_s: float
+
+    @property
+    def steps(self) -> int:
+        """Command steps of the demonstration at its own rate."""
+        return int(round(self.duration_s * self.rate_hz))
+
+    def frames(self, rate_hz: float) -> int:
+        """Command steps of the demonstration at `rate_hz` [Hz]."""
+        return int(round(self.duration_s * rate_hz))
 
     @abstractmethod
-    def act(self, obs: Mapping[str, np.ndarray]) -> Command:
-        """The command for the current step."""
+    def act(self, obs: Mapping[str, np.ndarray], t: float) -> Command:
+        """The command to send at time `t` [s] after reset, given the observation `obs` taken then."""
 
 
 @dataclass
@@ -88,15 +109,37 @@ class Scene(ABC):
     """Base of the task scenes: owns the MuJoCo model, data, renderers and perturbations.
 
     Subclasses build the model, set the class attributes below and implement
-    `_reset_state`, `_apply_command`, `_observe_state`, `success` and `expert`.
-    Hook `_before_step(t)` drives kinematic objects (a moving hanger, a human arm).
+    `_reset_state`, `_apply_command`, `_servo_targets`, `_observe_state`,
+    `success` and `expert`. Hook `_before_step(t)` drives kinematic objects (a
+    moving hanger, a human arm) while `_step_hook_active()` says so; without
+    it `advance` steps MuJoCo in one call. `_after_advance()` runs once per
+    `advance` (checks that need no physics-step resolution).
+
+    Time: `advance` keeps a cumulative target (the command time since reset)
+    and steps to the whole physics step nearest it, so any command rate keeps
+    time over an episode (70 x 1/70 s = 1 s within one physics step).
+
+    Actions: after `command`, `action()` gives the three action streams of
+    the episode contract, whichever part the command held: `action/joints`
+    (the arm target, from IK for an ee command), `action/ee_pos` (the
+    commanded point, or forward kinematics of a joint command) and
+    `action/gripper` (the last gripper command).
     """
 
     name: str = ""
     joint_names: tuple[str, ...] = ()
-    positions: Mapping[str, float] = MappingProxyType({})  # label -> value [m]; subclasses set their own
+    positions: Mapping[str, float] = MappingProxyType({})  # label -> value [m]; read-only, one per class
+    training_positions: tuple[str, ...] = ()  # the paper's demonstration positions
     default_rate_hz: float = 10.0
     backdrop_geoms: tuple[str, ...] = ("backdrop",)
+    ee_site: str = ""  # the MJCF site that obs/ee_pos and action/ee_pos give
+    initial_gripper: float = 0.0  # the gripper command a reset leaves (0 open, 1 closed)
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        # A plain dict on the class would be shared and changeable by every instance.
+        if not isinstance(cls.positions, MappingProxyType):
+            cls.positions = MappingProxyType(dict(cls.positions))
 
     def __init__(self, model: mujoco.MjModel, cameras: tuple[CameraSpec, ...]) -> None:
         self.model = model
@@ -117,6 +160,13 @@ class Scene(ABC):
         self._geom_rgba = model.geom_rgba.copy()
         self._geom_matid = model.geom_matid.copy()
         self._contact_flags = [array.copy() for array in self._contact_arrays()]
+        self._fk_data = mujoco.MjData(model)
+        self._fk_qpos = np.array([model.jnt_qposadr[model.joint(n).id] for n in self.joint_names], dtype=int)
+        self._fk_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, self.ee_site) if self.ee_site else -1
+        self._target_time = 0.0  # command time since reset [s]
+        self._steps_done = 0  # physics steps since reset
+        self._gripper = self.initial_gripper
+        self._action: dict[str, np.ndarray] = {}
         self.position_label = ""
         self.position_value = 0.0
         self.seed = 0
@@ -131,8 +181,9 @@ class Scene(ABC):
 
     # --- the protocol -------------------------------------------------------------
 
-    def reset(self, position: str | float = "C", seed: int = 0) -> dict[str, np.ndarray]:
-        """Start a trial at a labelled position (A–E) or a free value [m]; returns the first obs."""
+    def reset(self, position: str | float = "C", seed: int = 0, images: bool = True) -> dict[str, np.ndarray]:
+        """Start a trial at a labelled position (A–E) or a free value [m]; returns the first obs
+        (with images only if `images`, so that it has the streams of every later frame)."""
         self.position_label, self.position_value = self.resolve_position(position)
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
@@ -146,22 +197,46 @@ class Scene(ABC):
         self._visual = _VisualState()
         self._reset_state(self.position_value, self.rng)
         mujoco.mj_forward(self.model, self.data)
-        return self.observe(images=True)
+        self._target_time, self._steps_done = 0.0, 0
+        self._gripper = self.initial_gripper
+        self._action = self._action_streams(self._servo_targets(), None)
+        return self.observe(images=images)
 
     def command(self, action: Command) -> None:
         """Set the command the robot follows until the next one."""
         if not isinstance(action, Command):
             raise SceneError(f"{self.name}: command() takes a Command, got {type(action).__name__}")
         self._apply_command(action)
+        if action.gripper is not None:
+            self._gripper = action.gripper
+        ee = None if action.joints is not None or action.ee_pos is None else self._ee_target(action.ee_pos)
+        self._action = self._action_streams(self._servo_targets(), ee)
+
+    def action(self) -> dict[str, np.ndarray]:
+        """The action streams of the last command (float32): action/joints, action/ee_pos, action/gripper."""
+        return {key: value.copy() for key, value in self._action.items()}
 
     def advance(self, seconds: float) -> None:
-        """Simulate `seconds` of physics (rounded to whole physics steps)."""
-        if seconds < 0:
-            raise SceneError(f"{self.name}: advance() needs seconds >= 0, got {seconds}")
-        steps = int(round(seconds / self.model.opt.timestep))
-        for _ in range(steps):
-            self._before_step(self.data.time)
-            mujoco.mj_step(self.model, self.data)
+        """Simulate `seconds` of physics: up to the whole physics step nearest the cumulative target time."""
+        try:
+            seconds = float(seconds)
+        except (TypeError, ValueError) as exc:
+            raise SceneError(f"{self.name}: advance() needs seconds as a number, got {seconds!r}") from exc
+        if not np.isfinite(seconds) or seconds < 0:
+            raise SceneError(f"{self.name}: advance() needs finite seconds >= 0, got {seconds}")
+        self._target_time += seconds
+        target_steps = int(round(self._target_time / self.model.opt.timestep))
+        steps = target_steps - self._steps_done
+        if steps <= 0:
+            return
+        if self._step_hook_active():
+            for _ in range(steps):
+                self._before_step(self.data.time)
+                mujoco.mj_step(self.model, self.data)
+        else:
+            mujoco.mj_step(self.model, self.data, nstep=steps)
+        self._steps_done = target_steps
+        self._after_advance()
 
     @property
     def time(self) -> float:
@@ -186,6 +261,34 @@ class Scene(ABC):
     @abstractmethod
     def expert(self) -> Expert:
         """A scripted demonstrator for the trial set up by the last `reset`."""
+
+    # --- kinematics and stream labels -------------------------------------------
+
+    def forward_kinematics(self, joints: np.ndarray) -> np.ndarray:
+        """Where the ee site is (3,) [m] with the arm at `joints` (J,) [rad]; the simulation is untouched."""
+        joints = np.asarray(joints, dtype=np.float64).reshape(-1)
+        if joints.shape != (len(self.joint_names),):
+            raise SceneError(f"{self.name}: forward kinematics needs {len(self.joint_names)} joint values "
+                             f"({', '.join(self.joint_names)}), got {joints.shape[0]}")
+        if self._fk_site < 0:
+            raise SceneError(f"{self.name}: no ee site to compute forward kinematics for")
+        self._fk_data.qpos[self._fk_qpos] = joints
+        mujoco.mj_kinematics(self.model, self._fk_data)
+        return self._fk_data.site_xpos[self._fk_site].copy()
+
+    def stream_names(self) -> dict[str, list[str]]:
+        """Per-dimension labels of the joint streams (the writer's `names`): the scene's joint names."""
+        return {"obs/joints": list(self.joint_names), "action/joints": list(self.joint_names)}
+
+    def _action_streams(self, joints: np.ndarray, ee: np.ndarray | None) -> dict[str, np.ndarray]:
+        joints = np.asarray(joints, dtype=np.float64)
+        return {"action/joints": joints.astype(np.float32),
+                "action/ee_pos": (self.forward_kinematics(joints) if ee is None else ee).astype(np.float32),
+                "action/gripper": np.array([self._gripper], dtype=np.float32)}
+
+    def _ee_target(self, ee_pos: np.ndarray) -> np.ndarray:
+        """The ee point (3,) [m] an ee command asks for, as the scene reads it (a planar arm fills x)."""
+        return np.asarray(ee_pos, dtype=np.float64)
 
     # --- rendering ----------------------------------------------------------------
 
@@ -342,9 +445,21 @@ class Scene(ABC):
         """Turn a command into actuator targets (IK for ee_pos commands)."""
 
     @abstractmethod
+    def _servo_targets(self) -> np.ndarray:
+        """The joint targets (J,) [rad] the arm's servos hold now (after a command, its IK solution)."""
+
+    @abstractmethod
     def _observe_state(self) -> dict[str, np.ndarray]:
         """Numeric streams: obs/joints, obs/gripper, obs/ee_pos (and obs/human/* for handover)."""
 
+    def _step_hook_active(self) -> bool:
+        """Whether `_before_step` must run at every physics step now (default: if a subclass defines it)."""
+        return type(self)._before_step is not Scene._before_step
+
     def _before_step(self, t: float) -> None:
-        """Called before each physics step with the physics time [s]; default: nothing."""
+        """Called before each physics step with the physics time [s] while `_step_hook_active()`."""
+        return None
+
+    def _after_advance(self) -> None:
+        """Called once at the end of each `advance` that stepped; default: nothing."""
         return None

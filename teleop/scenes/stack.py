@@ -28,7 +28,8 @@ from teleop.scenes.scene import CameraSpec, Command, Expert, Scene
 
 XML_PATH = Path(__file__).parent / "stack.xml"
 
-HEAD_RENDER_HW = (400, 650)  # paper 000: camera images 650 x 400 pixels
+PAPER_RENDER_HW = (400, 650)  # paper 000: camera images 650 x 400 pixels (render_size=PAPER_RENDER_HW)
+HEAD_RENDER_HW = (160, 260)  # default: 4x the stored size, area-resampled down (cost: README, Scenes)
 HEAD_STORE_HW = (40, 65)  # paper 000: resized to 65 x 40 for training
 PLANE_X_M = 0.0  # the hand's plane; x of ee commands is ignored
 SHOULDER_YZ_M = np.array([-0.09, 0.56])  # stack.xml, body upper_arm
@@ -58,7 +59,8 @@ class StackScene(Scene):
     """Three nested cups at a start spot A-E (y = -0.2 .. 0.2 m) and an arm in the Y-Z plane.
 
     Parameters: `render_size` and `store_size` (H, W) of the head camera
-    (default 400 x 650 rendered, 40 x 65 stored, as paper 000); `timestep` [s]
+    (default 160 x 260 rendered and area-resampled to 40 x 65 stored, as paper
+    000 stores them; `render_size=PAPER_RENDER_HW` renders the paper's 400 x 650); `timestep` [s]
     of the physics (default 0.001: at 2 ms a held cup creeps down the fingers).
 
     Commands: `Command(ee_pos=(y, z))` or `(x, y, z)` with x ignored (the plane
@@ -71,7 +73,9 @@ class StackScene(Scene):
     name = "stack"
     joint_names = ("shoulder", "elbow", "wrist")
     positions = {"A": -0.2, "B": -0.1, "C": 0.0, "D": 0.1, "E": 0.2}  # paper 000: 10 cm apart
+    training_positions = ("A", "C", "E")  # paper 000 trains on A, C, E and tests B, D
     default_rate_hz = 10.0  # paper 000: demonstrations at 10 Hz
+    ee_site = "grip"
     cup_names = ("cup_bottom", "cup_middle", "cup_top")  # nested order at the start
 
     def __init__(self, render_size: tuple[int, int] = HEAD_RENDER_HW, store_size: tuple[int, int] = HEAD_STORE_HW,
@@ -140,14 +144,22 @@ class StackScene(Scene):
             self._gripper_cmd = action.gripper
             self.data.ctrl[self._finger_act] = action.gripper * FINGER_TRAVEL_M
 
+    def _servo_targets(self) -> np.ndarray:
+        return self.data.ctrl[self._arm_act].copy()
+
+    def _ee_target(self, ee_pos: np.ndarray) -> np.ndarray:
+        return np.array([PLANE_X_M, *ee_pos[-2:]])  # the plane's x, whatever x was asked
+
     def _observe_state(self) -> dict[str, np.ndarray]:
         closure = float(np.mean(self.data.qpos[self._finger_qpos])) / FINGER_TRAVEL_M
         return {"obs/joints": self.data.qpos[self._joint_qpos].copy(),
                 "obs/gripper": np.array([min(max(closure, 0.0), 1.0)]),
                 "obs/ee_pos": self.data.site_xpos[self._grip_site].copy()}
 
-    def _before_step(self, t: float) -> None:
-        # Tilt tracking for "nothing knocked over": the smallest cos(tilt) seen.
+    def _after_advance(self) -> None:
+        # Tilt tracking for "nothing knocked over", at the command rate: the smallest cos(tilt) seen.
+        # (Per physics step in Python it cost about 8 % of the physics; a cup falls over in far
+        # longer than one command period, so the check misses nothing.)
         cos_tilt = float(np.min(self.data.xmat[self._cup_bodies, 8]))
         if cos_tilt < self._min_cos_tilt:
             self._min_cos_tilt = cos_tilt
@@ -155,7 +167,7 @@ class StackScene(Scene):
     def success(self) -> bool:
         """Pyramid standing after the robot let go, nothing knocked over.
 
-        Thresholds: no cup ever tipped past 20 deg (tracked every physics step);
+        Thresholds: no cup ever tipped past 20 deg (checked after every advance);
         at the end every cup upright within 10 deg and slower than 0.05 m/s; two
         cups with rims within 8 mm of the table, centres 7.0-10.5 cm apart along
         Y and within 2 cm in X; the third with its rim at least 8.5 cm high (on

@@ -6,6 +6,12 @@ release; up again. Each leg is a minimum-jerk move whose goal is read from the
 cups' true poses at every step, so a stack moved mid-episode (paper 000,
 Fig. 3(D)) is followed. Between trials the timing of every leg and the grasp and
 placement offsets vary by a few percent and millimetres (seeded).
+
+Time-based: `act(obs, t)` commands the plan LOOKAHEAD_S (one 10 Hz step)
+ahead of `t`, so a 70 Hz caller gets the 10 Hz motion. A grasp does not end
+on the clock alone: the lift waits until the measured finger closure
+(`obs/gripper`) has stopped changing, so the hand never rises with the
+fingers still closing, whatever the command rate or speed.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from teleop.scenes.cup import CUP_HEIGHT_M
+from teleop.scenes.min_jerk import min_jerk
 from teleop.scenes.scene import Command, Expert
 
 if TYPE_CHECKING:
@@ -41,6 +48,8 @@ PLACE_JITTER_M = 0.002  # +- human aim at a placement along Y
 HEIGHT_JITTER_M = 0.005  # +- travel height
 REPLAN_JUMP_M = 0.01  # a goal moving this much in one step: the cups were moved, start the leg afresh
 REPLAN_MIN_S = 1.2  # a fresh leg takes at least this long
+LOOKAHEAD_S = 1.0 / DEMO_RATE_HZ  # command where the grip should be one demonstration step from now
+CLOSED_RATE_PER_S = 0.1  # closure changing slower than this (of full travel per s): the fingers are shut
 
 
 @dataclass
@@ -55,13 +64,14 @@ class _Leg:
     gripper: float
     duration: float = 0.0
     on_end: Callable[[], None] | None = None
+    grasp: bool = False  # ends only once the measured closure has settled
 
 
 class StackExpert(Expert):
     """Pick the top cup, place left; pick, place right beside it; pick the last, place it on top."""
 
     rate_hz = DEMO_RATE_HZ
-    steps = DEMO_STEPS
+    duration_s = DEMO_STEPS / DEMO_RATE_HZ
 
     def __init__(self, scene: StackScene, rng: np.random.Generator) -> None:
         self.scene = scene
@@ -73,17 +83,22 @@ class StackExpert(Expert):
         self._home = scene.data.site_xpos[scene.model.site("grip").id][1:].astype(np.float64)
         self._legs = self._plan()
         self._ends = np.cumsum([leg.duration for leg in self._legs])
-        self._step = 0
         self._leg = 0
         self._leg_from = self._home.copy()
         self._target = self._home.copy()
+        self._target_t = 0.0  # the plan time of the last target
         self._last_goal: np.ndarray | None = None
+        self._closure: tuple[float, float] | None = None  # (t [s], measured closure) at the last call
 
-    def act(self, obs: Mapping[str, np.ndarray]) -> Command:
-        """The next grip target (x, y, z) [m] and gripper, from the plan and the cups' true poses."""
-        t = (self._step + 1) / self.rate_hz  # where the grip should be at the end of this step
+    def act(self, obs: Mapping[str, np.ndarray], t: float) -> Command:
+        """The grip target (x, y, z) [m] and gripper at `t` [s], from the plan and the cups' true poses."""
+        closure_rate = self._closure_rate(obs, float(t))
+        t = float(t) + LOOKAHEAD_S  # where the grip should be one demonstration step from now
         while self._leg < len(self._legs) - 1 and t > self._ends[self._leg] + 1e-9:
             finished = self._legs[self._leg]
+            if finished.grasp and (closure_rate is None or closure_rate > CLOSED_RATE_PER_S):
+                self._ends[self._leg:] += t - self._ends[self._leg]  # hold the grasp, later legs later
+                break
             if finished.on_end is not None:
                 finished.on_end()
             self._leg += 1
@@ -95,15 +110,23 @@ class StackExpert(Expert):
             self._replan(t)
         self._last_goal = goal
         phase = (t - (self._ends[self._leg] - leg.duration)) / leg.duration
-        self._target = self._leg_from + _min_jerk(phase) * (goal - self._leg_from)
-        self._step += 1
+        self._target = self._leg_from + min_jerk(phase) * (goal - self._leg_from)
+        self._target_t = t
         x = self.scene.start_spot[0]
         return Command(ee_pos=np.array([x, *self._target]), gripper=leg.gripper)
+
+    def _closure_rate(self, obs: Mapping[str, np.ndarray], t: float) -> float | None:
+        """How fast the measured finger closure changes [1/s] since the last call; None at the first."""
+        closure = float(np.asarray(obs["obs/gripper"]).reshape(-1)[0])
+        last, self._closure = self._closure, (t, closure)
+        if last is None or t <= last[0]:
+            return None
+        return abs(closure - last[1]) / (t - last[0])
 
     def _replan(self, t: float) -> None:
         """The goal jumped (the cups were moved): start this leg afresh from here, later legs later."""
         leg = self._legs[self._leg]
-        start = t - 1 / self.rate_hz  # where the last target was commanded
+        start = self._target_t  # where the last target was commanded
         leg.duration = max(self._ends[self._leg] - start, REPLAN_MIN_S)
         self._ends[self._leg:] += start + leg.duration - self._ends[self._leg]
         self._leg_from = self._target.copy()
@@ -141,7 +164,7 @@ class StackExpert(Expert):
 
         up = np.array([nominal[0], TRAVEL_Z_M])
         return [_Leg(over, up, 0.0), _Leg(down, nominal, 0.0),
-                _Leg(self._stay, nominal, 1.0, CLOSE_S), _Leg(self._up, up, 1.0, on_end=lifted)]
+                _Leg(self._stay, nominal, 1.0, CLOSE_S, grasp=True), _Leg(self._up, up, 1.0, on_end=lifted)]
 
     def _place(self, spot: Callable[[], np.ndarray], dy: float, nominal: np.ndarray) -> list[_Leg]:
         def over() -> np.ndarray:
@@ -187,10 +210,3 @@ class StackExpert(Expert):
         for leg in legs:
             leg.duration *= scale
         return legs
-
-
-def _min_jerk(s: float) -> float:
-    """Minimum-jerk progress 0..1 for phase s in [0, 1]: a human's point-to-point reach."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s * s * (10 - 15 * s + 6 * s * s)
-

@@ -38,6 +38,8 @@ import mujoco
 import numpy as np
 
 from dpl_data.errors import SceneError
+from teleop.scenes.arm_ik import ArmIK
+from teleop.scenes.min_jerk import min_jerk
 from teleop.scenes.scene import CameraSpec, Command, Expert, Scene
 
 MODEL_PATH = Path(__file__).parent / "towel.xml"
@@ -120,8 +122,10 @@ class TowelScene(Scene):
     name = "towel"
     joint_names = ARM_JOINTS
     positions = POSITIONS_M
+    training_positions = TRAINING_POSITIONS
     default_rate_hz = 10.0  # paper 001, Sec. IV: 10 Hz
     backdrop_geoms = ("backdrop", "floor")
+    ee_site = "grasp"
 
     def __init__(self, timestep: float = 0.004) -> None:
         if not np.isfinite(timestep) or not 0.0005 <= timestep <= 0.01:
@@ -145,8 +149,12 @@ class TowelScene(Scene):
             raise SceneError(f"towel: towel.xml's grid has {m.flex_vertnum[self._towel]} vertices, "
                              f"TOWEL_GRID expects {TOWEL_GRID[0] * TOWEL_GRID[1]}")
         self._obstacle = m.geom("obstacle").id
-        self._ik_data = mujoco.MjData(m)
-        self.home_joints = self.solve_ik(HOME_EE_M, GRASP_ROT, seed=np.array([0, -0.3, 0, 0, -1.3, 0, -1.6, 0.0]))
+        self._ik_data = mujoco.MjData(m)  # for the cloth's rest shape
+        # position first; one radian of hand orientation weighs as 0.3 m
+        self._ik = ArmIK(m, "grasp", ARM_JOINTS, orientation_weight_m=0.3, damping=0.03)
+        home_seed = np.array([0, -0.3, 0, 0, -1.3, 0, -1.6, 0.0])
+        self.home_joints = self._ik.solve(HOME_EE_M, GRASP_ROT, home_seed, posture=home_seed, iterations=40,
+                                          tolerance_m=1e-6, tolerance_rad=1e-5)
         self._settled_qpos, self._settled_qvel = self._settle()
         self._rest_vertices = self._vertices_at(self._settled_qpos)
         self._motion: tuple[float, float, float, float] | None = None  # start_s, duration_s, from_m, to_m
@@ -203,6 +211,9 @@ class TowelScene(Scene):
         if action.gripper is not None:
             self.data.ctrl[self._finger_act] = action.gripper * FINGER_TRAVEL_M
 
+    def _servo_targets(self) -> np.ndarray:
+        return self._arm_target.copy()
+
     def _observe_state(self) -> dict[str, np.ndarray]:
         d = self.data
         closed = np.clip(d.qpos[self._finger_qpos].mean() / FINGER_TRAVEL_M, 0.0, 1.0)
@@ -210,12 +221,12 @@ class TowelScene(Scene):
                 "obs/gripper": np.array([closed]),
                 "obs/ee_pos": d.site_xpos[self._site].copy()}
 
+    def _step_hook_active(self) -> bool:
+        return self._motion is not None  # the hanger is driven step by step only while it moves
+
     def _before_step(self, t: float) -> None:
-        if self._motion is None:
-            return
         start, duration, source, target = self._motion
-        s = np.clip((t - start) / duration, 0.0, 1.0)
-        s = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)  # minimum-jerk: a person pushing the hanger
+        s = min_jerk((t - start) / duration)  # a person pushing the hanger
         self.data.ctrl[self._hanger_act] = source + (target - source) * s
 
     def success(self) -> bool:
@@ -270,32 +281,12 @@ class TowelScene(Scene):
                  seed: np.ndarray | None = None, iterations: int = 40) -> np.ndarray:
         """Arm joints [rad] that put the grasp point at `position` [m] with gripper frame `rotation`.
 
-        Damped least squares on position and orientation, with a pull toward the home
-        posture in the null space so the redundant 8-joint arm keeps a natural elbow.
+        The shared damped-least-squares solver (arm_ik.py), with a pull toward the
+        home posture so the redundant 8-joint arm keeps a natural elbow.
         """
-        m, d = self.model, self._ik_data
-        q = np.array(self.home_joints if seed is None else seed, dtype=np.float64)
-        home = getattr(self, "home_joints", q.copy())
-        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        rot_weight, damping = 0.3, 0.03
-        regular, identity = damping**2 * np.eye(6), np.eye(len(q))
-        error = np.empty(6)
-        for _ in range(iterations):
-            d.qpos[self._arm_qpos] = q
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            current = d.site_xmat[self._site].reshape(3, 3)
-            error[:3] = position - d.site_xpos[self._site]
-            # orientation error: half the sum of the cross products of matching frame axes
-            error[3:] = (0.5 * rot_weight) * np.cross(current.T, rotation.T).sum(axis=0)
-            if error @ error < 1e-10:
-                break
-            mujoco.mj_jacSite(m, d, jacp, jacr, self._site)
-            jac = np.vstack([jacp[:, self._arm_dof], rot_weight * jacr[:, self._arm_dof]])
-            inverse = np.linalg.solve(jac @ jac.T + regular, jac).T  # = J^T (J J^T + l^2 I)^-1
-            step = inverse @ error + (identity - inverse @ jac) @ (0.1 * (home - q))
-            q = np.clip(q + step, self._arm_range[:, 0], self._arm_range[:, 1])
-        return q
+        q_init = self.home_joints if seed is None else seed
+        return self._ik.solve(position, rotation, q_init, posture=self.home_joints, iterations=iterations,
+                              tolerance_m=1e-5, tolerance_rad=1e-4)
 
     # --- perturbations and parameters ---------------------------------------------------
 

@@ -8,6 +8,9 @@ towel around steps 60-110 (Sec. V, Fig. 5). The script follows that timeline:
 
 It reads the towel's true bottom edge every step, so it follows a towel that the
 hanger carries along the bar, and it freezes its target once the fingers close.
+The timeline is kept in the paper's 10 Hz steps but read at any time `t`
+(step = t x 10 Hz, fractional between steps), so a 70 Hz recorder gets the
+same motion.
 Trial-to-trial variation (timing, grasp offsets, lift height, a slight hand
 wobble) comes from a generator derived from the reset seed, like a person who
 never repeats a motion exactly.
@@ -20,6 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from teleop.scenes.min_jerk import min_jerk
 from teleop.scenes.scene import Command, Expert
 
 if TYPE_CHECKING:
@@ -32,17 +36,11 @@ INTO_EDGE_M = 0.022  # pinch point: this far above the bottom edge (the pads are
 GRIPPER_CLOSE_STEPS = 6  # the fingers close over 0.6 s
 
 
-def _min_jerk(s: float) -> float:
-    """Smooth 0 -> 1 ramp with zero velocity and acceleration at both ends (human reaching)."""
-    s = float(np.clip(s, 0.0, 1.0))
-    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
-
-
 class TowelExpert(Expert):
     """Pinches the towel's bottom edge from below and lifts it; one instance per trial."""
 
     rate_hz = RATE_HZ
-    steps = STEPS
+    duration_s = STEPS / RATE_HZ
 
     def __init__(self, scene: TowelScene) -> None:
         self.scene = scene
@@ -60,29 +58,31 @@ class TowelExpert(Expert):
         self.home = scene.grasp_point
         self._joints = scene.home_joints.copy()
         self._pinch: np.ndarray | None = None
-        self._step = 0
 
-    def _target(self, step: int) -> tuple[np.ndarray, float]:
-        """Grasp-point target [m] and gripper command for `step`."""
+    def _target(self, step: float) -> tuple[np.ndarray, float]:
+        """Grasp-point target [m] and gripper command at `step` (in 10 Hz steps, fractional between them)."""
         edge = self.scene.towel_bottom_edge() + self.offset
         below = edge + [0.0, 0.0, -BELOW_EDGE_M]
         pinch = edge + [0.0, 0.0, INTO_EDGE_M]
         if step < self.t_rise[0]:
-            s = _min_jerk((step - self.t_approach[0]) / (self.t_approach[1] - self.t_approach[0]))
+            s = min_jerk((step - self.t_approach[0]) / (self.t_approach[1] - self.t_approach[0]))
             return self.home + (below - self.home) * s, 0.0
         if step < self.t_close[0]:
-            s = _min_jerk((step - self.t_rise[0]) / (self.t_rise[1] - self.t_rise[0]))
+            s = min_jerk((step - self.t_rise[0]) / (self.t_rise[1] - self.t_rise[0]))
             return below + (pinch - below) * s, 0.0
         if self._pinch is None:
             self._pinch = pinch  # from here on the hand holds the cloth: stop following it
         gripper = min(1.0, (step - self.t_close[0] + 1) / GRIPPER_CLOSE_STEPS)
-        s = _min_jerk((step - self.t_lift[0]) / (self.t_lift[1] - self.t_lift[0]))
+        s = min_jerk((step - self.t_lift[0]) / (self.t_lift[1] - self.t_lift[0]))
         return self._pinch + np.array([0.0, 0.0, self.lift_m * s]), gripper
 
-    def act(self, obs: Mapping[str, np.ndarray]) -> Command:
-        target, gripper = self._target(self._step)
+    def act(self, obs: Mapping[str, np.ndarray], t: float) -> Command:
+        """Joint targets (by IK of the grasp-point path at `t` [s]) and the gripper."""
+        step = float(t) * RATE_HZ
+        if abs(step - round(step)) < 1e-6:  # k / 10 Hz * 10 Hz is k, not k - 1e-15, at phase boundaries
+            step = float(round(step))
+        target, gripper = self._target(step)
         amplitude, frequency, phase = self.wobble
-        target = target + amplitude * np.sin(2 * np.pi * frequency * self._step / RATE_HZ + phase)
+        target = target + amplitude * np.sin(2 * np.pi * frequency * t + phase)
         self._joints = self.scene.solve_ik(target, seed=self._joints, iterations=15)
-        self._step += 1
         return Command(joints=self._joints, gripper=gripper)
