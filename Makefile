@@ -1,4 +1,4 @@
-# dpl: `make demo` runs the end-to-end pipeline, `make test` the fast tests.
+# dpl: `make demo` records scripted demonstrations and runs the pipeline on them, `make test` the fast tests.
 # Both create .venv, install the Debian libraries for offscreen MuJoCo rendering
 # when missing, the CPU build of torch and the package itself.
 
@@ -30,14 +30,18 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip check
 	touch $(STAMP)
 
+# Scripted demonstrations of every task (headless), then what a user does with them.
 demo: system-libs $(STAMP)
 	rm -rf $(DEMO_DIR)
-	$(BIN)/python -m dpl_data.synthetic $(DEMO_DIR)/synthetic
-	$(BIN)/dpl convert $(DEMO_DIR)/synthetic --to mcap --out $(DEMO_DIR)/mcap
-	$(BIN)/dpl convert $(DEMO_DIR)/mcap --to hdf5 --out $(DEMO_DIR)/from_mcap
-	$(BIN)/dpl convert $(DEMO_DIR)/synthetic --to robomimic --out $(DEMO_DIR)/robomimic.hdf5
-	$(BIN)/dpl view $(DEMO_DIR)/synthetic/episodes/episode_000000.h5 --out $(DEMO_DIR)/episode_000000.png
-	$(BIN)/dpl info $(DEMO_DIR)/from_mcap
+	for task in towel stack handover; do \
+		DPL_DATA=$(DEMO_DIR)/data $(BIN)/dpl record --task $$task --device script --episodes 2 --headless || exit 1; \
+		$(BIN)/dpl view $(DEMO_DIR)/data/$$task/episodes/episode_000000.h5 --out $(DEMO_DIR)/$$task.png || exit 1; \
+	done
+	$(BIN)/dpl info $(DEMO_DIR)/data/towel
+	$(BIN)/dpl convert $(DEMO_DIR)/data/towel --to mcap --out $(DEMO_DIR)/towel_mcap
+	$(BIN)/dpl convert $(DEMO_DIR)/towel_mcap --to hdf5 --out $(DEMO_DIR)/towel_from_mcap
+	$(BIN)/dpl convert $(DEMO_DIR)/data/stack --to robomimic --out $(DEMO_DIR)/stack_robomimic.hdf5
+	$(BIN)/dpl info $(DEMO_DIR)/towel_from_mcap
 
 test: system-libs $(STAMP)
 	$(BIN)/python -m pytest -q
