@@ -221,6 +221,7 @@ def test_expert_succeeds_in_95_percent_of_trials_across_speeds(scene: HandoverSc
     for seed, speed in enumerate(speeds):
         run_expert(scene, position, seed=100 + seed, speed=float(speed))
         outcomes.append(scene.success())
+    print(f"handover expert, task {position}: {sum(outcomes)}/{len(outcomes)}")
     assert np.mean(outcomes) >= 0.95, f"task {position}: {np.mean(outcomes):.2f}"
 
 
@@ -240,4 +241,5 @@ def test_expert_follows_a_mid_reach_retarget_in_90_percent_of_trials(scene: Hand
 
         run_expert(scene, start, seed=200 + seed, speed=float(speed), on_step=retarget)
         outcomes.append(scene.success())
+    print(f"handover expert, retarget {start} -> {new}: {sum(outcomes)}/{len(outcomes)}")
     assert np.mean(outcomes) >= 0.90, f"{start} -> {new}: {np.mean(outcomes):.2f}"

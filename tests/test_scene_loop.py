@@ -163,6 +163,10 @@ def test_episode_frames_refuses_a_rate_that_is_not_positive(scenes) -> None:
 @pytest.mark.parametrize("label", ["A", "B", "C", "D", "E"])
 def test_stack_expert_succeeds_at_every_position_with_70_hz_commands(scenes, label: str) -> None:
     scene = scenes["stack"]
-    for _ in expert_episode(scene, label, 3, rate_hz=70):
-        pass
-    assert scene.success()
+    successes = 0
+    for seed in range(4):
+        for _ in expert_episode(scene, label, seed, rate_hz=70):
+            pass
+        successes += scene.success()
+    print(f"stack expert at {label}, 70 Hz commands: {successes}/4")
+    assert successes == 4

@@ -266,6 +266,7 @@ def test_expert_builds_the_pyramid_in_at_least_95_percent_of_trials(scene: Stack
     for seed in range(20):
         run_expert(scene, label, seed)
         successes += scene.success()
+    print(f"stack expert at {label}: {successes}/20")
     assert successes >= 19, f"{label}: {successes}/20"
 
 
@@ -278,6 +279,7 @@ def test_expert_follows_the_stack_moved_from_c_to_a_mid_reach(scene: StackScene)
                 scene.perturb("move_object", position="A")
         run_expert(scene, "C", 100 + seed, before_step=move)
         successes += scene.success()
+    print(f"stack expert, stack moved C -> A: {successes}/20")
     assert successes >= 18, f"{successes}/20"
 
 
