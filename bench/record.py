@@ -89,11 +89,16 @@ def main() -> int:
             scene = make_scene(name)
             position = scene.training_positions[1]
             bare, recorded, ok = [], [], True
+            scene.reset(position, 0, images=True)  # builds the GL context before anything is timed
             for round_ in range(args.rounds):
-                bare.append(bare_episode_s(scene, position))
-                seconds, success = recorded_episode_s(scene, position, Path(tmp) / f"{name}{round_}")
-                recorded.append(seconds)
-                ok &= success
+                order = (0, 1) if round_ % 2 == 0 else (1, 0)  # alternate which goes first
+                for which in order:
+                    if which == 0:
+                        bare.append(bare_episode_s(scene, position))
+                    else:
+                        seconds, success = recorded_episode_s(scene, position, Path(tmp) / f"{name}{round_}")
+                        recorded.append(seconds)
+                        ok &= success
             ratio = median(recorded) / median(bare)
             print(f"  {name:<8} bare {median(bare):6.2f} s  recorder {median(recorded):6.2f} s  "
                   f"ratio {ratio:4.2f}  success {ok}")

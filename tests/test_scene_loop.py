@@ -170,3 +170,15 @@ def test_stack_expert_succeeds_at_every_position_with_70_hz_commands(scenes, lab
         successes += scene.success()
     print(f"stack expert at {label}, 70 Hz commands: {successes}/4")
     assert successes == 4
+
+
+def test_expert_rollout_yields_the_first_observation_and_one_after_each_step(scenes) -> None:
+    from teleop.scenes.rollout import expert_rollout
+
+    scene = scenes["handover"]
+    observations = list(expert_rollout(scene, "1", 0, steps=5))
+    frames = list(expert_episode(scene, "1", 0, frames=5))
+    assert len(observations) == 6
+    for obs, frame in zip(observations, frames, strict=False):
+        np.testing.assert_array_equal(obs["obs/joints"], frame.obs["obs/joints"])
+    assert abs(scene.time - 5 / 50) < 1e-9

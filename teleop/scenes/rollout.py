@@ -79,3 +79,14 @@ def expert_episode(scene: Scene, position: str | float, seed: int = 0, *, rate_h
     rate = expert.rate_hz if rate_hz is None else float(rate_hz)
     count = expert.frames(rate) if frames is None else int(frames)
     yield from episode_frames(scene, expert.act, obs, rate_hz=rate, frames=count, images=images, on_step=on_step)
+
+
+def expert_rollout(scene: Scene, position: str | float, seed: int = 0, *, images: bool = False,
+                   steps: int | None = None, on_step: Callable[[int], None] | None = None,
+                   **reset_params: Any) -> Iterator[dict[str, np.ndarray]]:
+    """Observations only, the first and one after each command step (steps + 1 in all): `expert_episode`
+    for callers that need no commands (the viewer's screenshot)."""
+    for frame in expert_episode(scene, position, seed, images=images, frames=steps, on_step=on_step,
+                                **reset_params):
+        yield frame.obs
+    yield scene.observe(images=images)
