@@ -115,6 +115,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", default=",".join(SCENES))
     parser.add_argument("--seconds", type=float, default=2.0, help="duration of each rate measurement")
+    parser.add_argument("--episode-rounds", type=int, default=2, help="alternating rounds of whole episodes")
     args = parser.parse_args()
     missed = []
     for name in args.scenes.split(","):
@@ -146,10 +147,20 @@ def main() -> int:
                   f"ratio {dpl_fps / bare_fps:5.2f}")
             if dpl_fps / bare_fps < 1 - OVERHEAD_GOAL:
                 missed.append(f"{name} render {camera} ratio {dpl_fps / bare_fps:.2f}")
-        elapsed, controls, ok = timed_expert_episode(scene, position)
-        expert = scene.expert()
-        per_command = int(round(1.0 / expert.rate_hz / scene.model.opt.timestep))
-        reference = bare_episode(scene.model, start_state, controls, per_command, scene.cameras)
+        # Episodes alternate too (dpl, bare, bare, dpl, ...): one episode is long enough for the load to
+        # change. The bare loop replays the controls of the first dpl episode (the same seed every time).
+        per_command = int(round(1.0 / scene.expert().rate_hz / scene.model.opt.timestep))
+        elapsed_s, references, ok = [], [], True
+        controls: list = []
+        for round_ in range(args.episode_rounds):
+            for which in (("dpl", "bare") if round_ % 2 == 0 else ("bare", "dpl")):
+                if which == "dpl":
+                    seconds, controls, success = timed_expert_episode(scene, position)
+                    elapsed_s.append(seconds)
+                    ok &= success
+                else:
+                    references.append(bare_episode(scene.model, start_state, controls, per_command, scene.cameras))
+        elapsed, reference = median(elapsed_s), median(references)
         overhead = elapsed / reference - 1.0
         print(f"  expert episode at {position}: {len(controls)} commands, {len(controls) * per_command} physics "
               f"steps, images every step: {elapsed:.2f} s (bare replay {reference:.2f} s, "

@@ -50,6 +50,17 @@ def _optional(module: str, what: str) -> Any:
         raise DplError(f"{what} needs {module}, which is not installed here ({exc}); run without it") from exc
 
 
+def _build_device(name: str, **options: Any) -> Any:
+    """The device with the options given on the command line; one it does not take is refused in one line."""
+    from teleop.devices import make_device
+
+    given = {key: value for key, value in options.items() if value is not None}
+    try:
+        return make_device(name, **given)
+    except TypeError as exc:  # an option the device's constructor does not take
+        raise RecorderError(f"the {name} device takes none of {', '.join('--' + k for k in given)} ({exc})") from exc
+
+
 @app.command()
 def record_command(
     task: Annotated[str, typer.Option("--task", help="towel | stack | handover")],
@@ -69,10 +80,10 @@ def record_command(
     realtime: Annotated[bool, typer.Option(help="pace a script at wall-clock rate too")] = False,
     live: Annotated[bool, typer.Option(help="stream cameras and joints to Foxglove while recording")] = False,
     port: Annotated[str | None, typer.Option(help="the leader arm's serial port")] = None,
+    mapping: Annotated[Path | None, typer.Option(help="keyboard or joystick mapping file (TOML)")] = None,
+    calibration: Annotated[Path | None, typer.Option(help="the leader arm's calibration file (JSON)")] = None,
 ) -> None:
     """Record demonstrations into a dataset (appends to an existing one of the same task and rate)."""
-    from teleop.devices import make_device
-
     if task not in TASKS:
         raise RecorderError(f"unknown task {task!r}; tasks: {', '.join(TASKS)}")
     config = RecordConfig(task=task, dataset_dir=out or data_root() / task, episodes=episodes,
@@ -88,7 +99,7 @@ def record_command(
         if device == "auto":
             device = resolve_auto()
             err.print(f"device auto: {device}")
-        chosen = make_device(device, **({"port": port} if port else {}))
+        chosen = _build_device(device, port=port, mapping=mapping, calibration=calibration)
         if not headless and not has_display():
             err.print("no display: recording headless")
             headless = True
