@@ -7,8 +7,10 @@
 2. Per scene: the cost of one `observe()` with and without images (and, for
    the stack, with the paper's full 650x400 render).
 3. Jitter of the real-time loop (`RateClock`) at 10 Hz and 70 Hz: idle ticks,
-   and a real-time handover recording. Goal: p99 lateness under 2 ms on an
-   idle machine; the load average is printed with the figures.
+   and a real-time handover recording without images (the jitter) and with the
+   camera every frame (whether the machine keeps up: deadlines are absolute, so
+   a loop slower than the rate falls further behind). Goal: p99 lateness under
+   2 ms on an idle machine; the load average is printed with the figures.
 
 Usage: python bench/record.py [--scenes towel,stack,handover] [--rounds 2] [--seconds 3]
 """
@@ -65,10 +67,10 @@ def idle_jitter(rate_hz: float, seconds: float):
     return clock.lateness()
 
 
-def realtime_recording_jitter(rate_hz: float, seconds: float, folder: Path):
+def realtime_recording_jitter(rate_hz: float, seconds: float, folder: Path, images: bool):
     scene = make_scene("handover")
     config = RecordConfig(task="handover", dataset_dir=folder, episodes=1, rate_hz=rate_hz, episode_time_s=seconds,
-                          realtime=True)
+                          realtime=True, images=images)
     report = record(config, ScriptDevice(), scene=scene)
     scene.close()
     return report.lateness
@@ -117,9 +119,11 @@ def main() -> int:
         print(f"\nreal-time loop lateness ({args.seconds:g} s each)")
         for rate in (10.0, 70.0):
             idle = idle_jitter(rate, args.seconds)
-            busy = realtime_recording_jitter(rate, args.seconds, Path(tmp) / f"rt{rate:g}")
-            print(f"  {rate:4.0f} Hz idle ticks:          {idle.line()}")
-            print(f"  {rate:4.0f} Hz handover recording:  {busy.line()}")
+            busy = realtime_recording_jitter(rate, args.seconds, Path(tmp) / f"rt{rate:g}", images=False)
+            full = realtime_recording_jitter(rate, args.seconds, Path(tmp) / f"rti{rate:g}", images=True)
+            print(f"  {rate:4.0f} Hz idle ticks:                 {idle.line()}")
+            print(f"  {rate:4.0f} Hz handover recording:         {busy.line()}")
+            print(f"  {rate:4.0f} Hz same, camera every frame:   {full.line()}")
             for label, lateness in (("idle", idle), ("recording", busy)):
                 if lateness.p99_ms > JITTER_GOAL_MS:
                     missed.append(f"{rate:g} Hz {label} p99 {lateness.p99_ms:.2f} ms > {JITTER_GOAL_MS} ms")

@@ -310,8 +310,12 @@ class _Session:
         self.report.saved.append(path)
         self.report.successes += success
         self.status.successes, self.status.saved = self.report.successes, len(self.report.saved)
-        self.set_state("saved", scene.observe(images=config.images))
+        self.set_state("saved", self.final_obs())
         return "saved"
+
+    def final_obs(self) -> dict[str, np.ndarray]:
+        """The scene after an episode, for the HUD: rendered only when a viewer will show it."""
+        return self.scene.observe(images=self.config.images and self.viewer is not None)
 
     def _open_writer(self, frame: Frame, position: str | float, seed: int) -> EpisodeWriter:
         scene = self.scene
@@ -350,7 +354,7 @@ def record(config: RecordConfig, device: Device, *, scene: Scene | None = None, 
                     if outcome == "saved":
                         k += 1
                         if k < config.episodes and config.reset_time_s > 0:
-                            session.pause(scene.observe(images=config.images))
+                            session.pause(session.final_obs())
                     elif outcome == "stopped":
                         break
         finally:
