@@ -17,7 +17,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from dpl_data.errors import DplError
-from teleop.recorder import RecordConfig, RecorderError, Status, positions_from_text, preflight, record
+from teleop.recorder import RecordConfig, Status, positions_from_text, record
+from teleop.recording_target import RecorderError, preflight
 
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
 DATA_ENV = "DPL_DATA"

@@ -250,3 +250,14 @@ def test_dpl_record_with_the_script_writes_three_successful_episodes(tmp_path: P
     dataset = Dataset(root)
     assert len(dataset.episodes) == 3 and all(entry["success"] for entry in dataset.episodes)
     assert {"action/joints", "action/ee_pos", "action/gripper"} <= set(dataset.manifest["streams"])
+
+
+def test_a_recording_with_other_streams_is_refused_before_its_episode_file_exists(tmp_path: Path, handover) -> None:
+    root = tmp_path / "ds"
+    config = RecordConfig(task="handover", dataset_dir=root, episodes=1, episode_time_s=0.1, images=False)
+    record(config, make_device("script"), scene=handover)
+    before = tree_hashes(root)
+    with_images = RecordConfig(task="handover", dataset_dir=root, episodes=1, episode_time_s=0.1, images=True)
+    with pytest.raises(RecorderError, match=r"other streams .*obs/images/scene"):
+        record(with_images, make_device("script"), scene=handover)
+    assert tree_hashes(root) == before
