@@ -163,16 +163,18 @@ def partial_with_frames(episodes: Path) -> bool:
     return bool(partials) and partials[0].stat().st_size > 20_000
 
 
-def test_sigterm_discards_the_episode_in_progress_and_keeps_the_finished_ones(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_or_ctrl_c_discards_the_episode_in_progress_and_keeps_the_finished_ones(tmp_path: Path,
+                                                                                       sig: signal.Signals) -> None:
     root = tmp_path / "ds"
     child = run_dpl("record", "--task", "handover", "--episodes", "5", "--episode-time", "0.8", "--realtime",
                     "--out", str(root))
     wait_for(lambda: (root / "episodes" / "episode_000000.h5").exists()
              and bool(list((root / "episodes").glob(".*.h5.partial"))))
-    child.send_signal(signal.SIGTERM)
+    child.send_signal(sig)
     out, err = child.communicate(timeout=30)
     assert child.returncode == 0, err
-    assert "stopped by SIGTERM: the episode in progress was discarded" in out
+    assert f"stopped by {sig.name}: the episode in progress was discarded" in out
     assert "missed deadlines" in out  # the real-time report
     assert not list((root / "episodes").glob(".*partial"))
     dataset = Dataset(root)
