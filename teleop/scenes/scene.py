@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import json
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
@@ -23,89 +22,13 @@ import mujoco
 import numpy as np
 
 from dpl_data.errors import SceneError
+from teleop.scenes.command import CameraSpec, Command, Expert
+from teleop.scenes.perturbations import PERTURBATIONS, Perturbations
 
-PERTURBATIONS = ("move_object", "background", "lighting", "visual_noise", "obstacle")
-
-
-@dataclass(frozen=True)
-class Command:
-    """One command for the robot; a device fills whichever parts it produces.
-
-    joints: (J,) target joint positions [rad], gripper excluded.
-    ee_pos: (3,) target end-effector position [m], world frame.
-    gripper: 0 = open, 1 = closed.
-    """
-
-    joints: np.ndarray | None = None
-    ee_pos: np.ndarray | None = None
-    gripper: float | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("joints", "ee_pos"):
-            value = getattr(self, name)
-            if value is not None:
-                try:
-                    array = np.asarray(value, dtype=np.float64).reshape(-1)
-                except (TypeError, ValueError) as exc:
-                    raise SceneError(f"command {name} must be numbers [rad or m], got {value!r}") from exc
-                if not np.all(np.isfinite(array)):
-                    raise SceneError(f"command {name} holds NaN or Inf: {array}")
-                object.__setattr__(self, name, array)
-        if self.gripper is not None:
-            try:
-                gripper = float(self.gripper)
-            except (TypeError, ValueError) as exc:
-                raise SceneError(f"command gripper must be a number in [0, 1], got {self.gripper!r}") from exc
-            if not np.isfinite(gripper) or not 0.0 <= gripper <= 1.0:
-                raise SceneError(f"command gripper must lie in [0, 1], got {self.gripper}")
-            object.__setattr__(self, "gripper", gripper)
+__all__ = ["PERTURBATIONS", "CameraSpec", "Command", "Expert", "Scene"]
 
 
-@dataclass(frozen=True)
-class CameraSpec:
-    """A named MJCF camera: rendered at `render` (H, W), stored at `store` (H, W)."""
-
-    name: str
-    render: tuple[int, int]
-    store: tuple[int, int]
-
-
-class Expert(ABC):
-    """A scripted demonstrator: slow, careful, with small seeded variation between trials.
-
-    Time-based: `act(obs, t)` gives the command to send at command time `t` [s]
-    since `Scene.reset`, so the same motion comes out at any command rate
-    (10 Hz demonstrations, a 70 Hz oracle). Calls come in increasing `t`,
-    starting at 0 right after the reset; the expert may read the scene's true
-    state (it is a script).
-
-    rate_hz: the paper's demonstration rate [Hz]; duration_s: the demonstration's length [s].
-    """
-
-    rate_hz: float
-    duration_s: float
-
-    @property
-    def steps(self) -> int:
-        """Command steps of the demonstration at its own rate."""
-        return int(round(self.duration_s * self.rate_hz))
-
-    def frames(self, rate_hz: float) -> int:
-        """Command steps of the demonstration at `rate_hz` [Hz]."""
-        return int(round(self.duration_s * rate_hz))
-
-    @abstractmethod
-    def act(self, obs: Mapping[str, np.ndarray], t: float) -> Command:
-        """The command to send at time `t` [s] after reset, given the observation `obs` taken then."""
-
-
-@dataclass
-class _VisualState:
-    noise_std: float = 0.0
-    noise_rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
-
-
-class Scene(ABC):
+class Scene(Perturbations, ABC):
     """Base of the task scenes: owns the MuJoCo model, data, renderers and perturbations.
 
     Subclasses build the model, set the class attributes below and implement
@@ -154,12 +77,7 @@ class Scene(ABC):
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
-        self._visual = _VisualState()
-        self._light_diffuse = model.light_diffuse.copy()
-        self._light_ambient = model.light_ambient.copy()
-        self._geom_rgba = model.geom_rgba.copy()
-        self._geom_matid = model.geom_matid.copy()
-        self._contact_flags = [array.copy() for array in self._contact_arrays()]
+        self._keep_compiled()
         self._fk_data = mujoco.MjData(model)
         self._fk_qpos = np.array([model.jnt_qposadr[model.joint(n).id] for n in self.joint_names], dtype=int)
         self._fk_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, self.ee_site) if self.ee_site else -1
@@ -171,13 +89,6 @@ class Scene(ABC):
         self.position_value = 0.0
         self.seed = 0
         self.rng = np.random.default_rng(0)
-        self._perturbers: dict[str, Callable[..., None]] = {
-            "background": self.set_background,
-            "lighting": self.set_lighting,
-            "visual_noise": self.set_visual_noise,
-            "move_object": self.move_object,
-            "obstacle": self.add_obstacle,
-        }
 
     # --- the protocol -------------------------------------------------------------
 
@@ -188,13 +99,7 @@ class Scene(ABC):
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
         mujoco.mj_resetData(self.model, self.data)
-        self.model.light_diffuse[:] = self._light_diffuse
-        self.model.light_ambient[:] = self._light_ambient
-        self.model.geom_rgba[:] = self._geom_rgba
-        self.model.geom_matid[:] = self._geom_matid
-        for array, compiled in zip(self._contact_arrays(), self._contact_flags, strict=True):
-            array[:] = compiled
-        self._visual = _VisualState()
+        self._restore_compiled()
         self._reset_state(self.position_value, self.rng)
         mujoco.mj_forward(self.model, self.data)
         self._target_time, self._steps_done = 0.0, 0
@@ -306,10 +211,7 @@ class Scene(ABC):
         image = renderer.render()
         if spec.store != spec.render:
             image = cv2.resize(image, (spec.store[1], spec.store[0]), interpolation=cv2.INTER_AREA)
-        if self._visual.noise_std > 0:
-            noise = self._visual.noise_rng.normal(0.0, self._visual.noise_std, image.shape)
-            image = np.clip(image.astype(np.float32) + noise, 0, 255).astype(np.uint8)
-        return image
+        return self._add_visual_noise(image)
 
     def camera_info(self, camera: str) -> dict[str, Any]:
         """Intrinsics and extrinsics to store as image attributes: fovy [deg], pos [m], quat (wxyz)."""
@@ -359,80 +261,6 @@ class Scene(ABC):
 
     def params_json(self) -> str:
         return json.dumps(self.params(), sort_keys=True)
-
-    # --- perturbations ------------------------------------------------------------
-
-    def perturb(self, kind: str, **params: Any) -> None:
-        """Apply a named perturbation: one of PERTURBATIONS."""
-        handler = self._perturbers.get(kind)
-        if handler is None:
-            raise SceneError(f"{self.name}: unknown perturbation {kind!r}; choose from {', '.join(PERTURBATIONS)}")
-        handler(**params)
-
-    def set_background(self, rgb: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
-        """Recolour the backdrop (black as in paper 000's robustness test)."""
-        rgb = np.asarray(rgb, dtype=np.float32)
-        if rgb.shape != (3,) or np.any(rgb < 0) or np.any(rgb > 1):
-            raise SceneError(f"{self.name}: background rgb must be 3 values in [0, 1], got {rgb.tolist()}")
-        for name in self.backdrop_geoms:
-            geom_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, name)
-            if geom_id < 0:
-                raise SceneError(f"{self.name}: backdrop geom {name!r} is not in the model")
-            self.model.geom_rgba[geom_id, :3] = rgb
-            self.model.geom_matid[geom_id] = -1
-
-    def set_lighting(self, scale: float = 0.5) -> None:
-        """Scale every light's diffuse and ambient colour (1 = as built)."""
-        if not np.isfinite(scale) or scale < 0:
-            raise SceneError(f"{self.name}: lighting scale must be >= 0, got {scale}")
-        self.model.light_diffuse[:] = np.clip(self._light_diffuse * scale, 0, 1)
-        self.model.light_ambient[:] = np.clip(self._light_ambient * scale, 0, 1)
-
-    def set_visual_noise(self, std: float = 10.0, seed: int | None = None) -> None:
-        """Gaussian pixel noise of `std` grey levels added to every rendered frame."""
-        if not np.isfinite(std) or std < 0:
-            raise SceneError(f"{self.name}: visual noise std must be >= 0, got {std}")
-        self._visual = _VisualState(std, np.random.default_rng(self.seed if seed is None else seed))
-
-    def move_object(self, **params: Any) -> None:
-        """Move the task object mid-episode (scene-specific parameters)."""
-        raise SceneError(f"{self.name}: move_object is not offered by this scene")
-
-    def add_obstacle(self, **params: Any) -> None:
-        """Put an obstacle into the workspace (scene-specific parameters)."""
-        raise SceneError(f"{self.name}: obstacle is not offered by this scene")
-
-    # --- changing geoms at run time (the model cannot gain geoms without recompiling) ---
-
-    def _contact_arrays(self) -> tuple[np.ndarray, ...]:
-        m = self.model
-        return m.geom_contype, m.geom_conaffinity, m.body_contype, m.body_conaffinity
-
-    def _set_collisions(self, geom: int, contype: int, conaffinity: int) -> None:
-        """Switch a geom's contacts; reset restores the compiled flags.
-
-        The broad phase filters bodies by the union of their geoms' flags, which
-        the compiler stored per body, so the body's flags follow.
-        """
-        m = self.model
-        m.geom_contype[geom], m.geom_conaffinity[geom] = contype, conaffinity
-        body = m.geom_bodyid[geom]
-        geoms = np.flatnonzero(m.geom_bodyid == body)
-        m.body_contype[body] = np.bitwise_or.reduce(m.geom_contype[geoms])
-        m.body_conaffinity[body] = np.bitwise_or.reduce(m.geom_conaffinity[geoms])
-
-    def _resize_box(self, geom: int, half_size: np.ndarray) -> None:
-        """Give a box geom new half sizes [m] with the bounds the broad phase uses.
-
-        A body holding only this geom also gets its bounding-volume root updated.
-        """
-        m = self.model
-        m.geom_size[geom] = half_size
-        m.geom_rbound[geom] = float(np.linalg.norm(half_size))
-        m.geom_aabb[geom] = np.concatenate([np.zeros(3), half_size])
-        body = m.geom_bodyid[geom]
-        if m.body_geomnum[body] == 1 and m.body_bvhadr[body] >= 0:
-            m.bvh_aabb[m.body_bvhadr[body]] = m.geom_aabb[geom]
 
     # --- what subclasses provide --------------------------------------------------
 
