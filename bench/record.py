@@ -3,7 +3,9 @@
 1. Per scene: wall time of one scripted episode recorded by `teleop.recorder.record`
    (writer, manifest, fsync and all) against the same episode run by the bare
    scene loop (`expert_episode` with images, nothing written); rounds alternate
-   the two so load on the machine hits both alike. Goal: at most 1.1x.
+   the two so load on the machine hits both alike. Goal: at most 1.1x. The
+   process's CPU time is printed too: other processes on a shared machine
+   distort it far less than wall time (it leaves out waiting for the disk).
 2. Per scene: the cost of one `observe()` with and without images (and, for
    the stack, with the paper's full 650x400 render).
 3. Jitter of the real-time loop (`RateClock`) at 10 Hz and 70 Hz: idle ticks,
@@ -38,18 +40,20 @@ RATIO_GOAL = 1.1
 JITTER_GOAL_MS = 2.0
 
 
-def bare_episode_s(scene, position: str) -> float:
-    start = time.perf_counter()
+def bare_episode_s(scene, position: str) -> tuple[float, float]:
+    """(wall, CPU) seconds of one expert episode in the bare loop."""
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in expert_episode(scene, position, 0, images=True):
         pass
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - cpu
 
 
-def recorded_episode_s(scene, position: str, folder: Path) -> tuple[float, bool]:
+def recorded_episode_s(scene, position: str, folder: Path) -> tuple[float, float, bool]:
+    """(wall, CPU) seconds of one recorded expert episode, and whether it succeeded."""
     config = RecordConfig(task=scene.name, dataset_dir=folder, episodes=1, positions=(position,))
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     report = record(config, ScriptDevice(), scene=scene)
-    return time.perf_counter() - start, report.successes == 1
+    return time.perf_counter() - start, time.process_time() - cpu, report.successes == 1
 
 
 def observe_ms(scene, images: bool, calls: int = 40) -> float:
@@ -90,20 +94,25 @@ def main() -> int:
         for name in args.scenes.split(","):
             scene = make_scene(name)
             position = scene.training_positions[1]
-            bare, recorded, ok = [], [], True
+            bare, recorded, bare_cpu, recorded_cpu, ok = [], [], [], [], True
             scene.reset(position, 0, images=True)  # builds the GL context before anything is timed
             for round_ in range(args.rounds):
                 order = (0, 1) if round_ % 2 == 0 else (1, 0)  # alternate which goes first
                 for which in order:
                     if which == 0:
-                        bare.append(bare_episode_s(scene, position))
+                        wall, cpu = bare_episode_s(scene, position)
+                        bare.append(wall)
+                        bare_cpu.append(cpu)
                     else:
-                        seconds, success = recorded_episode_s(scene, position, Path(tmp) / f"{name}{round_}")
-                        recorded.append(seconds)
+                        wall, cpu, success = recorded_episode_s(scene, position, Path(tmp) / f"{name}{round_}")
+                        recorded.append(wall)
+                        recorded_cpu.append(cpu)
                         ok &= success
             ratio = median(recorded) / median(bare)
+            cpu_ratio = median(recorded_cpu) / median(bare_cpu)
             print(f"  {name:<8} bare {median(bare):6.2f} s  recorder {median(recorded):6.2f} s  "
-                  f"ratio {ratio:4.2f}  success {ok}")
+                  f"ratio {ratio:4.2f}  (CPU time: {median(bare_cpu):5.2f} s, {median(recorded_cpu):5.2f} s, "
+                  f"ratio {cpu_ratio:4.2f})  success {ok}")
             if ratio > RATIO_GOAL:
                 missed.append(f"{name} recorder ratio {ratio:.2f} > {RATIO_GOAL}")
             print(f"           observe: {observe_ms(scene, False):6.3f} ms without images, "

@@ -73,29 +73,30 @@ def dpl_frames_per_s(scene, camera: str, seconds: float) -> float:
     return frames / (time.perf_counter() - start)
 
 
-def timed_expert_episode(scene, position: str) -> tuple[float, list[tuple[np.ndarray, ...]], bool]:
-    """Seconds for one expert episode with images every step, the controls it applied, and success.
+def timed_expert_episode(scene, position: str) -> tuple[float, float, list[tuple[np.ndarray, ...]], bool]:
+    """Wall and CPU seconds for one expert episode with images every step, the controls it applied, and success.
 
     The controls (ctrl and mocap poses after each command step) let the bare loop
     replay the same motion, with the same contacts, without any dpl code.
     """
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     controls = []
     for _ in expert_episode(scene, position, seed=0, images=True):
         # after the command, before the advance: what the bare loop applies for this period
         controls.append((scene.data.ctrl.copy(), scene.data.mocap_pos.copy(), scene.data.mocap_quat.copy()))
-    elapsed = time.perf_counter() - start
-    return elapsed, controls, scene.success()
+    elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu
+    return elapsed, cpu, controls, scene.success()
 
 
 def bare_episode(model: mujoco.MjModel, start: mujoco.MjData, controls: list, steps_per_command: int,
-                 cameras: dict) -> float:
-    """The bare loop replaying an expert episode's controls: same physics steps and renders, no dpl code."""
+                 cameras: dict) -> tuple[float, float]:
+    """The bare loop replaying an expert episode's controls: same physics steps and renders, no dpl code.
+    Returns wall and CPU seconds."""
     data = copy_state(model, start)
     renderers = {name: mujoco.Renderer(model, *spec.render) for name, spec in cameras.items()}
     for renderer in renderers.values():
         renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-    begin = time.perf_counter()
+    begin, cpu = time.perf_counter(), time.process_time()
     for ctrl, mocap_pos, mocap_quat in controls:
         data.ctrl[:] = ctrl
         data.mocap_pos[:] = mocap_pos
@@ -105,10 +106,10 @@ def bare_episode(model: mujoco.MjModel, start: mujoco.MjData, controls: list, st
         for name, renderer in renderers.items():
             renderer.update_scene(data, camera=name)
             renderer.render()
-    elapsed = time.perf_counter() - begin
+    elapsed, cpu = time.perf_counter() - begin, time.process_time() - cpu
     for renderer in renderers.values():
         renderer.close()
-    return elapsed
+    return elapsed, cpu
 
 
 def main() -> int:
@@ -150,21 +151,22 @@ def main() -> int:
         # Episodes alternate too (dpl, bare, bare, dpl, ...): one episode is long enough for the load to
         # change. The bare loop replays the controls of the first dpl episode (the same seed every time).
         per_command = int(round(1.0 / scene.expert().rate_hz / scene.model.opt.timestep))
-        elapsed_s, references, ok = [], [], True
+        runs, references, ok = [], [], True
         controls: list = []
         for round_ in range(args.episode_rounds):
             for which in (("dpl", "bare") if round_ % 2 == 0 else ("bare", "dpl")):
                 if which == "dpl":
-                    seconds, controls, success = timed_expert_episode(scene, position)
-                    elapsed_s.append(seconds)
+                    seconds, cpu, controls, success = timed_expert_episode(scene, position)
+                    runs.append((seconds, cpu))
                     ok &= success
                 else:
                     references.append(bare_episode(scene.model, start_state, controls, per_command, scene.cameras))
-        elapsed, reference = median(elapsed_s), median(references)
+        elapsed, reference = median(r[0] for r in runs), median(r[0] for r in references)
+        cpu_overhead = median(r[1] for r in runs) / median(r[1] for r in references) - 1.0
         overhead = elapsed / reference - 1.0
         print(f"  expert episode at {position}: {len(controls)} commands, {len(controls) * per_command} physics "
               f"steps, images every step: {elapsed:.2f} s (bare replay {reference:.2f} s, "
-              f"overhead {overhead * 100:+.0f} %), success {ok}")
+              f"overhead {overhead * 100:+.0f} %; in CPU time {cpu_overhead * 100:+.0f} %), success {ok}")
         if overhead > OVERHEAD_GOAL:
             missed.append(f"{name} episode overhead {overhead * 100:.0f} % > {OVERHEAD_GOAL * 100:.0f} %")
         if name == "towel" and elapsed > TOWEL_EPISODE_GOAL_S:
