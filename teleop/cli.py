@@ -34,14 +34,18 @@ def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def resolve_auto() -> str:
-    """The device `auto` stands for. REPLACE with teleop.devices.auto.resolve_auto once that module lands:
-    this stand-in knows no joystick, so it picks the keyboard with a display and the script without."""
+def resolve_auto() -> tuple[str, str]:
+    """The device `auto` stands for here, and why. REPLACE with teleop.devices.auto once that module lands
+    (it is tried first): this stand-in knows no joystick, so it picks the keyboard with a display and the
+    script without."""
     try:
-        from teleop.devices.auto import resolve_auto as devices_resolve_auto
+        from teleop.devices.auto import choose_device
     except ImportError:
-        return "keyboard" if has_display() else "script"
-    return devices_resolve_auto()
+        if has_display():
+            return "keyboard", "a display is there"
+        return "script", "no display"
+    choice = choose_device()
+    return choice.device, choice.reason
 
 
 def _optional(module: str, what: str) -> Any:
@@ -98,8 +102,8 @@ def record_command(
     try:
         preflight(config, scene)  # bad options end here, in one line, before anything is written or said
         if device == "auto":
-            device = resolve_auto()
-            err.print(f"device auto: {device}")
+            device, reason = resolve_auto()
+            err.print(f"device auto: {device} ({reason})")
         chosen = _build_device(device, port=port, mapping=mapping, calibration=calibration)
         if not headless and not has_display():
             err.print("no display: recording headless")

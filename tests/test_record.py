@@ -208,6 +208,7 @@ def test_sigkill_leaves_one_partial_that_repair_salvages_then_recording_appends(
     again = run_dpl("record", "--task", "handover", "--episodes", "1", "--episode-time", "0.2", env_extra=env)
     out, err = again.communicate(timeout=60)
     assert again.returncode == 0, err
+    assert "device auto: script" in err and "no display: recording headless" in err  # no display, no joystick
     assert len(Dataset(root).episodes) == 3 and tree_hashes(root / "episodes" / "episode_000000.h5") == first
 
 
