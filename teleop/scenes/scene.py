@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import json
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
@@ -23,80 +22,47 @@ import mujoco
 import numpy as np
 
 from dpl_data.errors import SceneError
+from teleop.scenes.command import CameraSpec, Command, Expert
+from teleop.scenes.perturbations import PERTURBATIONS, Perturbations
 
-PERTURBATIONS = ("move_object", "background", "lighting", "visual_noise", "obstacle")
-
-
-@dataclass(frozen=True)
-class Command:
-    """One command for the robot; a device fills whichever parts it produces.
-
-    joints: (J,) target joint positions [rad], gripper excluded.
-    ee_pos: (3,) target end-effector position [m], world frame.
-    gripper: 0 = open, 1 = closed.
-    """
-
-    joints: np.ndarray | None = None
-    ee_pos: np.ndarray | None = None
-    gripper: float | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("joints", "ee_pos"):
-            value = getattr(self, name)
-            if value is not None:
-                array = np.asarray(value, dtype=np.float64).reshape(-1)
-                if not np.all(np.isfinite(array)):
-                    raise SceneError(f"command {name} holds NaN or Inf: {array}")
-                object.__setattr__(self, name, array)
-        if self.gripper is not None:
-            if not np.isfinite(self.gripper) or not 0.0 <= float(self.gripper) <= 1.0:
-                raise SceneError(f"command gripper must lie in [0, 1], got {self.gripper}")
-            object.__setattr__(self, "gripper", float(self.gripper))
+__all__ = ["PERTURBATIONS", "CameraSpec", "Command", "Expert", "Scene"]
 
 
-@dataclass(frozen=True)
-class CameraSpec:
-    """A named MJCF camera: rendered at `render` (H, W), stored at `store` (H, W)."""
-
-    name: str
-    render: tuple[int, int]
-    store: tuple[int, int]
-
-
-class Expert(ABC):
-    """A scripted demonstrator: slow, careful, with small seeded variation between trials.
-
-    `act` is called once per command step, in order, starting right after
-    `Scene.reset`; the expert may read the scene's true state (it is a script).
-    """
-
-    rate_hz: float
-    steps: int
-
-    @abstractmethod
-    def act(self, obs: Mapping[str, np.ndarray]) -> Command:
-        """The command for the current step."""
-
-
-@dataclass
-class _VisualState:
-    noise_std: float = 0.0
-    noise_rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
-
-
-class Scene(ABC):
+class Scene(Perturbations, ABC):
     """Base of the task scenes: owns the MuJoCo model, data, renderers and perturbations.
 
     Subclasses build the model, set the class attributes below and implement
-    `_reset_state`, `_apply_command`, `_observe_state`, `success` and `expert`.
-    Hook `_before_step(t)` drives kinematic objects (a moving hanger, a human arm).
+    `_reset_state`, `_apply_command`, `_servo_targets`, `_observe_state`,
+    `success` and `expert`. Hook `_before_step(t)` drives kinematic objects (a
+    moving hanger, a human arm) while `_step_hook_active()` says so; without
+    it `advance` steps MuJoCo in one call. `_after_advance()` runs once per
+    `advance` (checks that need no physics-step resolution).
+
+    Time: `advance` keeps a cumulative target (the command time since reset)
+    and steps to the whole physics step nearest it, so any command rate keeps
+    time over an episode (70 x 1/70 s = 1 s within one physics step).
+
+    Actions: after `command`, `action()` gives the three action streams of
+    the episode contract, whichever part the command held: `action/joints`
+    (the arm target, from IK for an ee command), `action/ee_pos` (the
+    commanded point, or forward kinematics of a joint command) and
+    `action/gripper` (the last gripper command).
     """
 
     name: str = ""
     joint_names: tuple[str, ...] = ()
-    positions: Mapping[str, float] = MappingProxyType({})  # label -> value [m]; subclasses set their own
+    positions: Mapping[str, float] = MappingProxyType({})  # label -> value [m]; read-only, one per class
+    training_positions: tuple[str, ...] = ()  # the paper's demonstration positions
     default_rate_hz: float = 10.0
     backdrop_geoms: tuple[str, ...] = ("backdrop",)
+    ee_site: str = ""  # the MJCF site that obs/ee_pos and action/ee_pos give
+    initial_gripper: float = 0.0  # the gripper command a reset leaves (0 open, 1 closed)
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        # A plain dict on the class would be shared and changeable by every instance.
+        if not isinstance(cls.positions, MappingProxyType):
+            cls.positions = MappingProxyType(dict(cls.positions))
 
     def __init__(self, model: mujoco.MjModel, cameras: tuple[CameraSpec, ...]) -> None:
         self.model = model
@@ -111,57 +77,71 @@ class Scene(ABC):
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
-        self._visual = _VisualState()
-        self._light_diffuse = model.light_diffuse.copy()
-        self._light_ambient = model.light_ambient.copy()
-        self._geom_rgba = model.geom_rgba.copy()
-        self._geom_matid = model.geom_matid.copy()
-        self._contact_flags = [array.copy() for array in self._contact_arrays()]
+        self._keep_compiled()
+        self._fk_data = mujoco.MjData(model)
+        self._fk_qpos = np.array([model.jnt_qposadr[model.joint(n).id] for n in self.joint_names], dtype=int)
+        self._fk_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, self.ee_site) if self.ee_site else -1
+        self._target_time = 0.0  # command time since reset [s]
+        self._steps_done = 0  # physics steps since reset
+        self._gripper = self.initial_gripper
+        self._action: dict[str, np.ndarray] = {}
         self.position_label = ""
         self.position_value = 0.0
         self.seed = 0
         self.rng = np.random.default_rng(0)
-        self._perturbers: dict[str, Callable[..., None]] = {
-            "background": self.set_background,
-            "lighting": self.set_lighting,
-            "visual_noise": self.set_visual_noise,
-            "move_object": self.move_object,
-            "obstacle": self.add_obstacle,
-        }
 
     # --- the protocol -------------------------------------------------------------
 
-    def reset(self, position: str | float = "C", seed: int = 0) -> dict[str, np.ndarray]:
-        """Start a trial at a labelled position (A–E) or a free value [m]; returns the first obs."""
+    def reset(self, position: str | float = "C", seed: int = 0, images: bool = True) -> dict[str, np.ndarray]:
+        """Start a trial at a labelled position (A–E) or a free value [m]; returns the first obs
+        (with images only if `images`, so that it has the streams of every later frame)."""
         self.position_label, self.position_value = self.resolve_position(position)
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
         mujoco.mj_resetData(self.model, self.data)
-        self.model.light_diffuse[:] = self._light_diffuse
-        self.model.light_ambient[:] = self._light_ambient
-        self.model.geom_rgba[:] = self._geom_rgba
-        self.model.geom_matid[:] = self._geom_matid
-        for array, compiled in zip(self._contact_arrays(), self._contact_flags, strict=True):
-            array[:] = compiled
-        self._visual = _VisualState()
+        self._restore_compiled()
         self._reset_state(self.position_value, self.rng)
         mujoco.mj_forward(self.model, self.data)
-        return self.observe(images=True)
+        self._target_time, self._steps_done = 0.0, 0
+        self._gripper = self.initial_gripper
+        self._action = self._action_streams(self._servo_targets(), None)
+        return self.observe(images=images)
 
     def command(self, action: Command) -> None:
         """Set the command the robot follows until the next one."""
         if not isinstance(action, Command):
             raise SceneError(f"{self.name}: command() takes a Command, got {type(action).__name__}")
         self._apply_command(action)
+        if action.gripper is not None:
+            self._gripper = action.gripper
+        ee = None if action.joints is not None or action.ee_pos is None else self._ee_target(action.ee_pos)
+        self._action = self._action_streams(self._servo_targets(), ee)
+
+    def action(self) -> dict[str, np.ndarray]:
+        """The action streams of the last command (float32): action/joints, action/ee_pos, action/gripper."""
+        return {key: value.copy() for key, value in self._action.items()}
 
     def advance(self, seconds: float) -> None:
-        """Simulate `seconds` of physics (rounded to whole physics steps)."""
-        if seconds < 0:
-            raise SceneError(f"{self.name}: advance() needs seconds >= 0, got {seconds}")
-        steps = int(round(seconds / self.model.opt.timestep))
-        for _ in range(steps):
-            self._before_step(self.data.time)
-            mujoco.mj_step(self.model, self.data)
+        """Simulate `seconds` of physics: up to the whole physics step nearest the cumulative target time."""
+        try:
+            seconds = float(seconds)
+        except (TypeError, ValueError) as exc:
+            raise SceneError(f"{self.name}: advance() needs seconds as a number, got {seconds!r}") from exc
+        if not np.isfinite(seconds) or seconds < 0:
+            raise SceneError(f"{self.name}: advance() needs finite seconds >= 0, got {seconds}")
+        self._target_time += seconds
+        target_steps = int(round(self._target_time / self.model.opt.timestep))
+        steps = target_steps - self._steps_done
+        if steps <= 0:
+            return
+        if self._step_hook_active():
+            for _ in range(steps):
+                self._before_step(self.data.time)
+                mujoco.mj_step(self.model, self.data)
+        else:
+            mujoco.mj_step(self.model, self.data, nstep=steps)
+        self._steps_done = target_steps
+        self._after_advance()
 
     @property
     def time(self) -> float:
@@ -187,6 +167,34 @@ class Scene(ABC):
     def expert(self) -> Expert:
         """A scripted demonstrator for the trial set up by the last `reset`."""
 
+    # --- kinematics and stream labels -------------------------------------------
+
+    def forward_kinematics(self, joints: np.ndarray) -> np.ndarray:
+        """Where the ee site is (3,) [m] with the arm at `joints` (J,) [rad]; the simulation is untouched."""
+        joints = np.asarray(joints, dtype=np.float64).reshape(-1)
+        if joints.shape != (len(self.joint_names),):
+            raise SceneError(f"{self.name}: forward kinematics needs {len(self.joint_names)} joint values "
+                             f"({', '.join(self.joint_names)}), got {joints.shape[0]}")
+        if self._fk_site < 0:
+            raise SceneError(f"{self.name}: no ee site to compute forward kinematics for")
+        self._fk_data.qpos[self._fk_qpos] = joints
+        mujoco.mj_kinematics(self.model, self._fk_data)
+        return self._fk_data.site_xpos[self._fk_site].copy()
+
+    def stream_names(self) -> dict[str, list[str]]:
+        """Per-dimension labels of the joint streams (the writer's `names`): the scene's joint names."""
+        return {"obs/joints": list(self.joint_names), "action/joints": list(self.joint_names)}
+
+    def _action_streams(self, joints: np.ndarray, ee: np.ndarray | None) -> dict[str, np.ndarray]:
+        joints = np.asarray(joints, dtype=np.float64)
+        return {"action/joints": joints.astype(np.float32),
+                "action/ee_pos": (self.forward_kinematics(joints) if ee is None else ee).astype(np.float32),
+                "action/gripper": np.array([self._gripper], dtype=np.float32)}
+
+    def _ee_target(self, ee_pos: np.ndarray) -> np.ndarray:
+        """The ee point (3,) [m] an ee command asks for, as the scene reads it (a planar arm fills x)."""
+        return np.asarray(ee_pos, dtype=np.float64)
+
     # --- rendering ----------------------------------------------------------------
 
     def render(self, camera: str) -> np.ndarray:
@@ -203,10 +211,7 @@ class Scene(ABC):
         image = renderer.render()
         if spec.store != spec.render:
             image = cv2.resize(image, (spec.store[1], spec.store[0]), interpolation=cv2.INTER_AREA)
-        if self._visual.noise_std > 0:
-            noise = self._visual.noise_rng.normal(0.0, self._visual.noise_std, image.shape)
-            image = np.clip(image.astype(np.float32) + noise, 0, 255).astype(np.uint8)
-        return image
+        return self._add_visual_noise(image)
 
     def camera_info(self, camera: str) -> dict[str, Any]:
         """Intrinsics and extrinsics to store as image attributes: fovy [deg], pos [m], quat (wxyz)."""
@@ -257,80 +262,6 @@ class Scene(ABC):
     def params_json(self) -> str:
         return json.dumps(self.params(), sort_keys=True)
 
-    # --- perturbations ------------------------------------------------------------
-
-    def perturb(self, kind: str, **params: Any) -> None:
-        """Apply a named perturbation: one of PERTURBATIONS."""
-        handler = self._perturbers.get(kind)
-        if handler is None:
-            raise SceneError(f"{self.name}: unknown perturbation {kind!r}; choose from {', '.join(PERTURBATIONS)}")
-        handler(**params)
-
-    def set_background(self, rgb: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
-        """Recolour the backdrop (black as in paper 000's robustness test)."""
-        rgb = np.asarray(rgb, dtype=np.float32)
-        if rgb.shape != (3,) or np.any(rgb < 0) or np.any(rgb > 1):
-            raise SceneError(f"{self.name}: background rgb must be 3 values in [0, 1], got {rgb.tolist()}")
-        for name in self.backdrop_geoms:
-            geom_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, name)
-            if geom_id < 0:
-                raise SceneError(f"{self.name}: backdrop geom {name!r} is not in the model")
-            self.model.geom_rgba[geom_id, :3] = rgb
-            self.model.geom_matid[geom_id] = -1
-
-    def set_lighting(self, scale: float = 0.5) -> None:
-        """Scale every light's diffuse and ambient colour (1 = as built)."""
-        if not np.isfinite(scale) or scale < 0:
-            raise SceneError(f"{self.name}: lighting scale must be >= 0, got {scale}")
-        self.model.light_diffuse[:] = np.clip(self._light_diffuse * scale, 0, 1)
-        self.model.light_ambient[:] = np.clip(self._light_ambient * scale, 0, 1)
-
-    def set_visual_noise(self, std: float = 10.0, seed: int | None = None) -> None:
-        """Gaussian pixel noise of `std` grey levels added to every rendered frame."""
-        if not np.isfinite(std) or std < 0:
-            raise SceneError(f"{self.name}: visual noise std must be >= 0, got {std}")
-        self._visual = _VisualState(std, np.random.default_rng(self.seed if seed is None else seed))
-
-    def move_object(self, **params: Any) -> None:
-        """Move the task object mid-episode (scene-specific parameters)."""
-        raise SceneError(f"{self.name}: move_object is not offered by this scene")
-
-    def add_obstacle(self, **params: Any) -> None:
-        """Put an obstacle into the workspace (scene-specific parameters)."""
-        raise SceneError(f"{self.name}: obstacle is not offered by this scene")
-
-    # --- changing geoms at run time (the model cannot gain geoms without recompiling) ---
-
-    def _contact_arrays(self) -> tuple[np.ndarray, ...]:
-        m = self.model
-        return m.geom_contype, m.geom_conaffinity, m.body_contype, m.body_conaffinity
-
-    def _set_collisions(self, geom: int, contype: int, conaffinity: int) -> None:
-        """Switch a geom's contacts; reset restores the compiled flags.
-
-        The broad phase filters bodies by the union of their geoms' flags, which
-        the compiler stored per body, so the body's flags follow.
-        """
-        m = self.model
-        m.geom_contype[geom], m.geom_conaffinity[geom] = contype, conaffinity
-        body = m.geom_bodyid[geom]
-        geoms = np.flatnonzero(m.geom_bodyid == body)
-        m.body_contype[body] = np.bitwise_or.reduce(m.geom_contype[geoms])
-        m.body_conaffinity[body] = np.bitwise_or.reduce(m.geom_conaffinity[geoms])
-
-    def _resize_box(self, geom: int, half_size: np.ndarray) -> None:
-        """Give a box geom new half sizes [m] with the bounds the broad phase uses.
-
-        A body holding only this geom also gets its bounding-volume root updated.
-        """
-        m = self.model
-        m.geom_size[geom] = half_size
-        m.geom_rbound[geom] = float(np.linalg.norm(half_size))
-        m.geom_aabb[geom] = np.concatenate([np.zeros(3), half_size])
-        body = m.geom_bodyid[geom]
-        if m.body_geomnum[body] == 1 and m.body_bvhadr[body] >= 0:
-            m.bvh_aabb[m.body_bvhadr[body]] = m.geom_aabb[geom]
-
     # --- what subclasses provide --------------------------------------------------
 
     @abstractmethod
@@ -342,9 +273,21 @@ class Scene(ABC):
         """Turn a command into actuator targets (IK for ee_pos commands)."""
 
     @abstractmethod
+    def _servo_targets(self) -> np.ndarray:
+        """The joint targets (J,) [rad] the arm's servos hold now (after a command, its IK solution)."""
+
+    @abstractmethod
     def _observe_state(self) -> dict[str, np.ndarray]:
         """Numeric streams: obs/joints, obs/gripper, obs/ee_pos (and obs/human/* for handover)."""
 
+    def _step_hook_active(self) -> bool:
+        """Whether `_before_step` must run at every physics step now (default: if a subclass defines it)."""
+        return type(self)._before_step is not Scene._before_step
+
     def _before_step(self, t: float) -> None:
-        """Called before each physics step with the physics time [s]; default: nothing."""
+        """Called before each physics step with the physics time [s] while `_step_hook_active()`."""
+        return None
+
+    def _after_advance(self) -> None:
+        """Called once at the end of each `advance` that stepped; default: nothing."""
         return None
