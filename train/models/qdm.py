@@ -1,0 +1,162 @@
+"""QDM-RNN (paper 000): attention points from a CNN, hierarchical LSTM, softmax-transformed multi-step poses.
+
+Every T-th frame goes in (image i_t and pose a_t = (y, z, gripper)); out come the
+poses at t+1..t+T, each dimension a distribution over N bins, and the attention
+points at t+T. Training is full-sequence BPTT with teacher forcing: the encoder
+CNN runs over all frames of a batch in one call (its main cost), then the LSTM
+steps through the sequence. Loss (paper 000, eq. 1): 0.1 * MSE(points decoded at
+t+T, points encoded at t+T) + 1.0 * cross-entropy(poses t+1..t+T).
+
+Ablations (paper 000, Table I): `hierarchy=False` (one LSTM), `softmax=False`
+(one regression output per value, MSE) and `horizon=1`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from train.layers import FlatLSTM, HierarchicalLSTM, SoftmaxTransform, SpatialSoftmax
+from train.layers.softmax_transform import DEFAULT_SIGMA_BINS
+
+POSE_DIMS = 3  # paper 000: hand y, z in the arm's plane and the gripper
+
+
+@dataclass
+class QDMConfig:
+    """Hyper-parameters; the defaults are paper 000's (Sec. IV-C) unless noted."""
+
+    camera: str = "head"
+    points: int = 5  # attention points
+    modality_hidden: int = 50  # LSTM_pt and LSTM_pose
+    union_hidden: int = 20  # LSTM_union
+    bins: int = 2000  # N per pose dimension
+    sigma_bins: float = DEFAULT_SIGMA_BINS  # softmax transformation width, in bins (see softmax_transform.py)
+    horizon: int = 3  # T: inputs every T steps, poses t+1..t+T out
+    hierarchy: bool = True
+    softmax: bool = True
+    point_weight: float = 0.1  # alpha_pt
+    pose_weight: float = 1.0  # alpha_pose
+    temperature: float = 0.01  # spatial softmax (ours: the paper gives none)
+    pose_noise: float = 0.0  # training noise on input poses: std in normalized [0, 1] units
+    image_noise: float = 0.0  # training noise on input images: std in 0..255 pixel values
+
+    def __post_init__(self) -> None:
+        checks = {"points": self.points >= 1, "modality_hidden": self.modality_hidden >= 1,
+                  "union_hidden": self.union_hidden >= 1, "bins": self.bins >= 2,
+                  "sigma_bins": self.sigma_bins > 0, "horizon": self.horizon >= 1,
+                  "temperature": self.temperature > 0, "pose_noise": self.pose_noise >= 0,
+                  "image_noise": self.image_noise >= 0}
+        bad = [name for name, ok in checks.items() if not ok]
+        if bad:
+            from train.errors import TrainError
+
+            raise TrainError(f"qdm: invalid {', '.join(f'{n}={getattr(self, n)}' for n in bad)}")
+
+
+class PointEncoder(nn.Module):
+    """(B, 3, H, W) images in [0, 1] -> (B, K, 2) attention points: three 3x3 convolutions, spatial softmax."""
+
+    def __init__(self, points: int, temperature: float) -> None:
+        super().__init__()
+        self.convs = nn.Sequential(
+            nn.Conv2d(3, 16, 3), nn.LeakyReLU(),
+            nn.Conv2d(16, 32, 3), nn.LeakyReLU(),
+            nn.Conv2d(32, points, 3),
+        )
+        self.softmax = SpatialSoftmax(temperature)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.softmax(self.convs(images))
+
+
+class QDMRNN(nn.Module):
+    """The network. `forward` runs a whole teacher-forced sequence; `step` one inference step."""
+
+    def __init__(self, config: QDMConfig) -> None:
+        super().__init__()
+        self.config = config
+        k2 = 2 * config.points
+        self.encoder = PointEncoder(config.points, config.temperature)
+        if config.hierarchy:
+            self.rnn: nn.Module = HierarchicalLSTM([k2, POSE_DIMS], [config.modality_hidden] * 2, config.union_hidden)
+            pt_hidden = pose_hidden = config.modality_hidden
+        else:
+            flat = 2 * config.modality_hidden  # as many units as the two modality LSTMs together
+            self.rnn = FlatLSTM([k2, POSE_DIMS], flat)
+            pt_hidden = pose_hidden = flat
+        self.point_head = nn.Linear(pt_hidden, k2)
+        outputs = config.horizon * POSE_DIMS * (config.bins if config.softmax else 1)
+        self.pose_head = nn.Linear(pose_hidden, outputs)
+        unit = torch.zeros(POSE_DIMS), torch.ones(POSE_DIMS)  # poses are normalized to [0, 1] before
+        self.transform = SoftmaxTransform(*unit, bins=config.bins, sigma_bins=config.sigma_bins)
+
+    def initial_state(self, batch: int, device: torch.device | None = None) -> list:
+        return self.rnn.initial_state(batch, device)
+
+    def _decode(self, outputs: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        h_pt, h_pose = outputs
+        points = torch.sigmoid(self.point_head(h_pt))
+        poses = self.pose_head(h_pose)
+        if self.config.softmax:
+            poses = poses.view(*poses.shape[:-1], self.config.horizon, POSE_DIMS, self.config.bins)
+        else:
+            poses = poses.view(*poses.shape[:-1], self.config.horizon, POSE_DIMS)
+        return points, poses
+
+    def forward(self, images: torch.Tensor, poses: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """images (B, S+1, 3, H, W) in [0, 1] (frames 0, T, .., S*T); poses (B, S, 3) normalized.
+
+        Returns encoded points (B, S+1, 2K), decoded points (B, S, 2K) for frames T..S*T,
+        and pose outputs (B, S, T, 3, N) logits (or (B, S, T, 3) values without softmax).
+        """
+        batch, frames = images.shape[:2]
+        encoded = self.encoder(images.flatten(0, 1)).reshape(batch, frames, -1)  # one CNN call for all frames
+        state = self.initial_state(batch, images.device)
+        hidden_pt, hidden_pose = [], []
+        for s in range(frames - 1):
+            (h_pt, h_pose), state = self.rnn([encoded[:, s], poses[:, s]], state)
+            hidden_pt.append(h_pt)
+            hidden_pose.append(h_pose)
+        # the heads run once over all steps: one (B*S, hidden) x (hidden, T*3*N) product, not S small ones
+        decoded_points, pose_outputs = self._decode([torch.stack(hidden_pt, 1), torch.stack(hidden_pose, 1)])
+        return encoded, decoded_points, pose_outputs
+
+    @torch.no_grad()
+    def step(self, image: torch.Tensor, pose: torch.Tensor, state: list) -> tuple[torch.Tensor, torch.Tensor, list]:
+        """One inference step: image (B, 3, H, W) in [0, 1], pose (B, 3) normalized.
+
+        Returns the poses (B, T, 3) normalized, the attention points at t+T (B, K, 2), the new state.
+        """
+        encoded = self.encoder(image).flatten(1)
+        outputs, state = self.rnn([encoded, pose], state)
+        points, poses = self._decode(outputs)
+        if self.config.softmax:
+            poses = self.transform.decode(torch.softmax(poses, dim=-1))
+        return poses, points.view(-1, self.config.points, 2), state
+
+
+def qdm_losses(network: QDMRNN, outputs: tuple[torch.Tensor, ...], targets: torch.Tensor,
+               mask: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Per-sequence losses (B,) of `outputs = network(images, poses)`: targets (B, S, T, 3) normalized, mask (B, S).
+
+    Means are over the valid steps of each sequence (mask 1), so padding costs nothing.
+    """
+    config = network.config
+    encoded, decoded, pose_out = outputs
+    steps = mask.sum(1).clamp_min(1)
+    point_error = ((decoded - encoded[:, 1:]) ** 2).mean(-1)  # (B, S); both sides get gradients (paper 000)
+    point_loss = (point_error * mask).sum(1) / steps
+    if config.softmax:
+        target_dist = network.transform.encode(targets)  # (B, S, T, 3, N)
+        cross_entropy = -(target_dist * torch.log_softmax(pose_out, dim=-1)).sum(-1)  # (B, S, T, 3)
+        pose_loss = (cross_entropy.mean((-1, -2)) * mask).sum(1) / steps
+    else:
+        pose_loss = (((pose_out - targets) ** 2).mean((-1, -2)) * mask).sum(1) / steps
+    total = config.point_weight * point_loss + config.pose_weight * pose_loss
+    with torch.no_grad():  # what the loss means for the robot: decoded pose error, normalized units
+        values = network.transform.decode(torch.softmax(pose_out, -1)) if config.softmax else pose_out
+        pose_error = (((values - targets).abs().mean((-1, -2))) * mask).sum(1) / steps
+    return {"loss": total, "points": point_loss, "pose": pose_loss, "pose_error": pose_error}

@@ -1,0 +1,157 @@
+"""QDM-RNN on a stack dataset: episodes as training sequences, the pose normalization, the policy.
+
+One sample is one whole episode (full-sequence BPTT). Poses are paper 000's
+(y, z, gripper): `obs/ee_pos` components 1 and 2 (the arm's plane is x = 0, see
+teleop/scenes/stack.py) and `obs/gripper`, normalized to [0, 1] with the
+training data's range widened by a margin, so that the softmax transformation's
+bins cover every pose the robot met.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from dpl_data.dataset import Dataset
+from train.errors import TrainError
+from train.models.qdm import QDMRNN, QDMConfig, qdm_losses
+from train.models.spec import Batch, ModelSpec, Sample
+
+POSE_NAMES = ["y", "z", "gripper"]
+PLANE_AXES = slice(1, 3)  # obs/ee_pos (x, y, z): the stack arm moves in the Y-Z plane
+RANGE_MARGIN = 0.05  # of the training range, on each side
+MIN_SPAN = 1e-3  # a dimension that never moved still gets a range this wide
+
+
+def required_streams(config: QDMConfig) -> list[str]:
+    return [f"obs/images/{config.camera}", "obs/ee_pos", "obs/gripper"]
+
+
+def pose_of(ee_pos: np.ndarray, gripper: np.ndarray) -> np.ndarray:
+    """(T, 3) paper-000 poses (y, z [m], gripper) from obs/ee_pos (T, 3) and obs/gripper (T, 1)."""
+    return np.concatenate([ee_pos[..., PLANE_AXES], gripper], axis=-1).astype(np.float32)
+
+
+def load_samples(dataset: Dataset, config: QDMConfig, split: str) -> list[Sample]:
+    samples = []
+    for index, entry in enumerate(dataset.episodes):
+        if entry.get("split", "train") != split:
+            continue
+        with dataset.open_episode(entry) as episode:
+            if episode.length < config.horizon + 1:
+                continue  # too short for one step of T
+            images = np.asarray(episode.frames(config.camera)[()])
+            pose = pose_of(episode["obs/ee_pos"], episode["obs/gripper"])
+        samples.append({"index": index, "file": entry["file"], "images": images, "pose": pose})
+    return samples
+
+
+def fit_normalization(samples: list[Sample], config: QDMConfig) -> dict[str, Any]:
+    poses = np.concatenate([s["pose"] for s in samples])
+    low, high = poses.min(0).astype(np.float64), poses.max(0).astype(np.float64)
+    span = np.maximum(high - low, MIN_SPAN)
+    low, high = low - RANGE_MARGIN * span, high + RANGE_MARGIN * span
+    image_hw = list(samples[0]["images"].shape[1:3])
+    if any(list(s["images"].shape[1:3]) != image_hw for s in samples):
+        raise TrainError(f"qdm: camera {config.camera!r} frames differ in size between episodes")
+    return {"pose": {"names": POSE_NAMES, "low": low.tolist(), "high": high.tolist(), "unit": ["m", "m", "1"]},
+            "image_hw": image_hw}
+
+
+def build(config: QDMConfig, normalization: dict[str, Any]) -> nn.Module:
+    network = QDMRNN(config)
+    network.register_buffer("pose_low", torch.tensor(normalization["pose"]["low"], dtype=torch.float32))
+    network.register_buffer("pose_high", torch.tensor(normalization["pose"]["high"], dtype=torch.float32))
+    return network
+
+
+def _split_sequence(sample: Sample, horizon: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frames 0, T, .., S*T; input poses at 0, T, .., (S-1)*T; targets (S, T, 3) poses t+1..t+T."""
+    steps = (len(sample["pose"]) - 1) // horizon
+    frames = sample["images"][: steps * horizon + 1: horizon]
+    poses = sample["pose"][: (steps - 1) * horizon + 1: horizon]
+    targets = sample["pose"][1: steps * horizon + 1].reshape(steps, horizon, -1)
+    return frames, poses, targets
+
+
+def collate(samples: list[Sample], config: QDMConfig) -> Batch:
+    """Pad the episodes' sequences to the longest: uint8 images (B, S+1, H, W, 3), poses, targets, mask (B, S)."""
+    parts = [_split_sequence(s, config.horizon) for s in samples]
+    steps = max(len(p[1]) for p in parts)
+    height, width = samples[0]["images"].shape[1:3]
+    images = torch.zeros(len(samples), steps + 1, height, width, 3, dtype=torch.uint8)
+    poses = torch.zeros(len(samples), steps, 3)
+    targets = torch.zeros(len(samples), steps, config.horizon, 3)
+    mask = torch.zeros(len(samples), steps)
+    for b, (frames, pose, target) in enumerate(parts):
+        n = len(pose)
+        images[b, : n + 1] = torch.from_numpy(frames)
+        poses[b, :n], targets[b, :n], mask[b, :n] = torch.from_numpy(pose), torch.from_numpy(target), 1.0
+    return {"images": images, "poses": poses, "targets": targets, "mask": mask,
+            "index": torch.tensor([s["index"] for s in samples])}
+
+
+def _noise(batch: Batch, seed: int, shape: tuple[int, ...], std: float) -> torch.Tensor:
+    """Gaussian noise per sample from (seed, sample index), so a sample's noise is the same on any rank."""
+    draws = [torch.randn(shape, generator=torch.Generator().manual_seed(seed * 100_003 + int(i)))
+             for i in batch["index"]]
+    return torch.stack(draws) * std
+
+
+def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int | None) -> dict[str, torch.Tensor]:
+    module = getattr(network, "module", network)  # unwrap DistributedDataParallel for its buffers
+    images = batch["images"].permute(0, 1, 4, 2, 3).float() / 255.0
+    span = module.pose_high - module.pose_low
+    poses = (batch["poses"] - module.pose_low) / span
+    targets = (batch["targets"] - module.pose_low) / span
+    if noise_seed is not None and config.image_noise > 0:
+        noise = _noise(batch, noise_seed, tuple(images.shape[1:]), config.image_noise / 255.0)
+        images = (images + noise.to(images.device)).clamp(0, 1)
+    if noise_seed is not None and config.pose_noise > 0:
+        poses = poses + _noise(batch, noise_seed + 1, tuple(poses.shape[1:]), config.pose_noise).to(poses.device)
+    outputs = network(images, poses)  # through the DDP wrapper when there is one: it syncs the gradients
+    return qdm_losses(module, outputs, targets, batch["mask"])
+
+
+class QDMPolicy:
+    """The qdm policy: one camera frame and pose in, the poses of the next T steps out."""
+
+    def __init__(self, network: QDMRNN, config: QDMConfig, normalization: dict[str, Any]) -> None:
+        self.network, self.config = network.eval(), config
+        self.names, self.horizon = list(POSE_NAMES), config.horizon
+        self.image_hw = tuple(normalization["image_hw"])
+        self.points: np.ndarray | None = None  # the last attention points at t+T (K, 2), for pictures
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = self.network.initial_state(1)
+
+    def step(self, obs: dict[str, Any]) -> np.ndarray:
+        """obs: obs/images/<camera> (H, W, 3) uint8, obs/ee_pos (3,), obs/gripper (1,) -> (T, 3) (y, z, gripper)."""
+        image = np.asarray(obs[f"obs/images/{self.config.camera}"])
+        if image.shape[:2] != self.image_hw:
+            raise TrainError(f"qdm policy: frames of {image.shape[:2]}, trained on {self.image_hw}")
+        net = self.network
+        pose = torch.from_numpy(pose_of(np.asarray(obs["obs/ee_pos"]), np.asarray(obs["obs/gripper"])))
+        pose = (pose - net.pose_low) / (net.pose_high - net.pose_low)
+        frame = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float() / 255.0
+        poses, points, self.state = net.step(frame, pose[None], self.state)
+        self.points = points[0].numpy()
+        return (poses[0] * (net.pose_high - net.pose_low) + net.pose_low).numpy()
+
+
+def make_policy(network: nn.Module, config: QDMConfig, normalization: dict[str, Any]) -> QDMPolicy:
+    return QDMPolicy(network, config, normalization)
+
+
+SPEC = ModelSpec(
+    name="qdm", task="stack", config=QDMConfig, required_streams=required_streams, load_samples=load_samples,
+    fit_normalization=fit_normalization, build=build, collate=collate, losses=losses,
+    make_policy=make_policy, epochs=10_000, batch_size=8, learning_rate=1e-3,
+    quick={"epochs": 300},
+)
+
+__all__ = ["SPEC", "QDMPolicy"]

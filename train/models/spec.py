@@ -1,0 +1,69 @@
+"""What every trainable model provides, so that one trainer, one run directory and one policy serve them all.
+
+A model is a module under `train/models/` with a config dataclass, a network, a
+loss and a policy adapter; its `ModelSpec` ties them together. The trainer only
+sees samples (one per episode for full-sequence models, one per window for the
+window models), `collate`, and per-sample losses.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import torch
+from torch import nn
+
+
+class Policy(Protocol):
+    """The protocol every model's policy offers (the evaluator and the script device run any of them).
+
+    `step(obs)` takes one observation dict keyed by episode stream names and
+    returns (H, D) commands for the next H steps, denormalized, in the units of
+    `names`; the recurrent state is kept between calls until `reset()`.
+    """
+
+    names: list[str]
+    horizon: int
+
+    def reset(self) -> None: ...
+
+    def step(self, obs: dict[str, Any]) -> Any: ...
+
+
+Sample = dict[str, Any]
+Batch = dict[str, torch.Tensor]
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """The pieces of one model.
+
+    name: the CLI's and the run directory's name (`qdm`). task: its default dataset (`data/<task>`).
+    config: the dataclass of its hyper-parameters (saved as config.json).
+    required_streams: what a dataset must hold, checked before loading.
+    load_samples(dataset, config, split) -> list of samples of that manifest split.
+    fit_normalization(samples, config) -> a JSON-able dict, saved as normalization.json.
+    build(config, normalization) -> the network.
+    collate(samples, config) -> a batch of tensors (CPU); it holds "index" (B,) the samples' ids.
+    losses(network, batch, config, noise_seed) -> dict of (B,) per-sample losses, "loss" the total;
+        noise_seed is None for evaluation, else inputs get the config's training noise.
+    make_policy(network, config, normalization) -> a Policy.
+    epochs: the paper's default; quick: config and trainer overrides for `--quick`.
+    """
+
+    name: str
+    task: str
+    config: type
+    required_streams: Callable[[Any], Sequence[str]]
+    load_samples: Callable[..., list[Sample]]
+    fit_normalization: Callable[[list[Sample], Any], dict[str, Any]]
+    build: Callable[[Any, dict[str, Any]], nn.Module]
+    collate: Callable[[list[Sample], Any], Batch]
+    losses: Callable[..., dict[str, torch.Tensor]]
+    make_policy: Callable[[nn.Module, Any, dict[str, Any]], Policy]
+    epochs: int = 1000
+    batch_size: int = 8
+    learning_rate: float = 1e-3
+    quick: dict[str, Any] = field(default_factory=dict)

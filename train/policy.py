@@ -1,0 +1,37 @@
+"""`load_policy(run)`: any trained run as a policy with `.reset()` and `.step(obs) -> (H, D)` commands.
+
+The run directory says which model it holds; its ModelSpec rebuilds the
+network from config.json and normalization.json, the weights come from best.pt
+(or checkpoint.pt) loaded as untrusted data, and the model's adapter turns
+observations into denormalized commands. The evaluator and the recorder's
+script device use this one entry point for every model.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from train.errors import RunError
+from train.models import model_spec
+from train.models.spec import Policy
+from train.run_dir import BEST, CHECKPOINT, load_checkpoint, load_network_state, read_run
+
+
+def load_policy(run: str | os.PathLike[str], weights: str = "best") -> Policy:
+    """The policy of `run` with its best weights (`weights="last"`: checkpoint.pt), on the CPU, in eval mode."""
+    run = Path(run)
+    stored = read_run(run)
+    spec = model_spec(str(stored["model"]))
+    try:
+        config = spec.config(**stored["config"])
+    except TypeError as exc:
+        raise RunError(f"{run / 'config.json'}: does not fit the {spec.name} config ({exc})") from exc
+    path = run / {"best": BEST, "last": CHECKPOINT}.get(weights, "")
+    if weights not in ("best", "last"):
+        raise RunError(f"weights must be 'best' or 'last', got {weights!r}")
+    network = spec.build(config, stored["normalization"])
+    if any(True for _ in network.parameters()):
+        load_network_state(network, load_checkpoint(path, spec.name)["network"], path)
+    network.eval()
+    return spec.make_policy(network, config, stored["normalization"])

@@ -1,0 +1,244 @@
+"""The one training loop every model shares: Adam, the manifest's validation split, checkpoints, resume, DDP.
+
+Samples are shuffled and noise is drawn from one seeded `torch.Generator` that
+is saved in every checkpoint with the network, the optimizer and the metrics,
+so `resume` continues exactly: the same loss curve as an uninterrupted run.
+
+Data parallel: started by `torchrun --nproc-per-node N -m train ...` (the
+environment holds WORLD_SIZE), every rank draws the same shuffle and noise seeds,
+takes every N-th sample of each batch, and DDP averages the gradients (gloo on
+CPU, nccl on CUDA). The loss of a batch is the sum of per-sample losses over the
+whole batch's size, so N ranks compute what one process does, up to the order
+of floating-point sums. Rank 0 alone writes the run directory.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.distributed as dist
+from torch import nn
+
+from dpl_data.dataset import open_dataset
+from train.errors import RunError, TrainError
+from train.loss_plot import plot_losses
+from train.models.spec import ModelSpec, Sample
+from train.run_dir import (
+    BEST,
+    CHECKPOINT,
+    CONFIG,
+    LOSS_PLOT,
+    METRICS,
+    RUN_FORMAT,
+    load_checkpoint,
+    load_network_state,
+    read_run,
+    save_checkpoint,
+    write_run_files,
+)
+
+
+@dataclass
+class TrainOptions:
+    """How to train (the model's own hyper-parameters are its config dataclass).
+
+    epochs: passes over the training samples. batch_size: samples per Adam step.
+    checkpoint_every: epochs between checkpoint.pt writes (and one at the end).
+    device: "cpu", "cuda" or "auto" (CUDA when present).
+    """
+
+    data: Path
+    out: Path
+    epochs: int
+    batch_size: int = 8
+    learning_rate: float = 1e-3
+    seed: int = 0
+    checkpoint_every: int = 50
+    device: str = "auto"
+    resume: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class TrainResult:
+    run: Path
+    epochs: int
+    rows: list[dict[str, float]]
+    best: float
+
+
+Progress = Callable[[int, int, dict[str, float]], None]
+
+
+def _distributed() -> tuple[int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    return (int(os.environ.get("RANK", "0")), world) if world > 1 else (0, 1)
+
+
+def _device(name: str, rank: int) -> torch.device:
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda":
+        if not torch.cuda.is_available():
+            raise TrainError("--device cuda: no CUDA device is available (use --device cpu)")
+        return torch.device("cuda", int(os.environ.get("LOCAL_RANK", rank)) % torch.cuda.device_count())
+    if name != "cpu":
+        raise TrainError(f"unknown device {name!r}; devices: auto, cpu, cuda")
+    return torch.device("cpu")
+
+
+def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
+    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+
+
+def _check_streams(spec: ModelSpec, dataset: Any, config: Any) -> None:
+    have = set(dataset.manifest.get("streams", {}))
+    missing = [s for s in spec.required_streams(config) if s not in have]
+    if missing:
+        raise TrainError(f"{dataset.root}: lacks the streams {spec.name} needs: {', '.join(missing)} "
+                         f"(has {', '.join(sorted(have)) or 'none'})")
+
+
+def _batches(count: int, batch_size: int, generator: torch.Generator, world: int) -> list[torch.Tensor]:
+    order = torch.randperm(count, generator=generator)
+    chunks = list(torch.tensor_split(order, math.ceil(count / batch_size)))
+    if min(len(c) for c in chunks) < world:
+        raise TrainError(f"{count} training samples in batches of {batch_size} leave a rank without data "
+                         f"on {world} ranks; use a larger --batch-size or fewer ranks")
+    return chunks
+
+
+@torch.no_grad()
+def evaluate(spec: ModelSpec, network: nn.Module, samples: list[Sample], config: Any, batch_size: int,
+             device: torch.device) -> dict[str, float]:
+    """Mean per-sample losses over `samples`, without noise."""
+    network.eval()
+    sums: dict[str, float] = {}
+    for start in range(0, len(samples), batch_size):
+        batch = _to(spec.collate(samples[start:start + batch_size], config), device)
+        for key, value in spec.losses(network, batch, config, None).items():
+            sums[key] = sums.get(key, 0.0) + float(value.sum())
+    return {k: v / len(samples) for k, v in sums.items()}
+
+
+def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progress | None = None) -> TrainResult:
+    """Train `spec` with `config` on `options.data` into `options.out` (or continue it with `options.resume`)."""
+    rank, world = _distributed()
+    device = _device(options.device, rank)
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    run = options.out
+    start_epoch, rows, best, checkpoint = 0, [], math.inf, None
+    if options.resume:
+        stored = read_run(run, spec.name)
+        config = spec.config(**stored["config"])
+        normalization = stored["normalization"]
+        checkpoint = load_checkpoint(run / CHECKPOINT, spec.name)
+    elif run.exists() and any(run.iterdir()):
+        if (run / CONFIG).is_file():
+            raise RunError(f"{run}: a run exists already; add --resume to continue it or choose another --out")
+        raise RunError(f"{run}: exists and is not empty; choose another --out")
+    dataset = open_dataset(options.data)
+    _check_streams(spec, dataset, config)
+    train_samples = spec.load_samples(dataset, config, "train")
+    valid_samples = spec.load_samples(dataset, config, "valid")
+    if not train_samples:
+        raise TrainError(f"{dataset.root}: no training samples for {spec.name} (split 'train' empty or too short)")
+    if checkpoint is None:
+        normalization = spec.fit_normalization(train_samples, config)
+        if rank == 0:
+            training = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(options).items()}
+            write_run_files(run, spec.name, asdict(config), training, normalization)
+
+    torch.manual_seed(options.seed)
+    network = spec.build(config, normalization).to(device)
+    optimizer = torch.optim.Adam(network.parameters(), lr=options.learning_rate)
+    generator = torch.Generator().manual_seed(options.seed)
+    if checkpoint is not None:
+        load_network_state(network, checkpoint["network"], run / CHECKPOINT)
+        try:
+            optimizer.load_state_dict(checkpoint["optimizer"])
+            generator.set_state(checkpoint["generator"])
+        except (KeyError, ValueError, RuntimeError, TypeError) as exc:
+            raise RunError(f"{run / CHECKPOINT}: optimizer or generator state does not fit ({exc})") from exc
+        start_epoch, rows, best = int(checkpoint["epoch"]), list(checkpoint["metrics"]), float(checkpoint["best"])
+        if rank == 0:
+            _rewrite_metrics(run / METRICS, rows)
+    model = nn.parallel.DistributedDataParallel(network) if world > 1 else network
+
+    def save(path: Path, epoch: int, full: bool) -> None:
+        content: dict[str, Any] = {"format": RUN_FORMAT, "model": spec.name, "epoch": epoch,
+                                   "network": network.state_dict(), "config": asdict(config)}
+        if full:
+            content.update(optimizer=optimizer.state_dict(), generator=generator.get_state(), metrics=rows,
+                           best=best)
+        save_checkpoint(path, content)
+
+    for epoch in range(start_epoch + 1, options.epochs + 1):
+        began = time.perf_counter()
+        model.train()
+        sums: dict[str, float] = {}
+        for chunk in _batches(len(train_samples), options.batch_size, generator, world):
+            noise_seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator))
+            local = [train_samples[int(i)] for i in chunk[rank::world]]
+            batch = _to(spec.collate(local, config), device)
+            losses = spec.losses(model, batch, config, noise_seed)
+            optimizer.zero_grad(set_to_none=True)
+            (losses["loss"].sum() * (world / len(chunk))).backward()
+            optimizer.step()
+            for key, value in losses.items():
+                sums[key] = sums.get(key, 0.0) + float(value.detach().sum())
+        if world > 1:
+            totals = torch.tensor(list(sums.values()), dtype=torch.float64)
+            dist.all_reduce(totals)
+            sums = dict(zip(sums, totals.tolist(), strict=True))
+        row: dict[str, float] = {"epoch": epoch}
+        row.update({f"train_{k}": v / len(train_samples) for k, v in sums.items()})
+        if valid_samples:
+            row.update({f"valid_{k}": v for k, v in evaluate(spec, network, valid_samples, config,
+                                                             options.batch_size, device).items()})
+        row["seconds"] = time.perf_counter() - began
+        rows.append(row)
+        score = row.get("valid_loss", row["train_loss"])
+        improved = score < best
+        best = min(best, score)
+        if rank == 0:
+            _append_metrics(run / METRICS, row)
+            if improved:
+                save(run / BEST, epoch, full=False)
+            if epoch % options.checkpoint_every == 0 or epoch == options.epochs:
+                save(run / CHECKPOINT, epoch, full=True)
+                plot_losses(rows, run / LOSS_PLOT, f"{spec.name}: {run.name}")
+        if progress is not None:
+            progress(epoch, options.epochs, row)
+    if world > 1:
+        dist.barrier()
+    return TrainResult(run=run, epochs=options.epochs, rows=rows, best=best)
+
+
+def _append_metrics(path: Path, row: dict[str, float]) -> None:
+    new = not path.exists()
+    with path.open("a", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(row))
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
+
+
+def _rewrite_metrics(path: Path, rows: list[dict[str, float]]) -> None:
+    """metrics.csv cut back to the checkpoint's epochs (a killed run may have appended later ones)."""
+    tmp = path.with_name("." + path.name + ".tmp")
+    with tmp.open("w", newline="") as handle:
+        if rows:
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    tmp.replace(path)
