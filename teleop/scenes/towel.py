@@ -24,9 +24,13 @@ hanger's offsets along the bar in m, increasing to the robot's right.
 The dynamic condition (paper 001, Fig. 3b) is `move_object(direction="A_to_E")`
 or `"E_to_A"` (or `to=` a label or value), with `start_s` and `duration_s`.
 
-The stereo head (left/right, 64 x 64) has a 12 cm baseline and each camera is
-turned 8 degrees outward, so that, by the paper's sliding-MSE method, about 41 of
-64 columns overlap at the towel, as in paper 001, Sec. III-F.
+The stereo head (left/right, 64 x 64) has a 12 cm baseline along the head's
+horizontal axis; both cameras share the head's pitch and each is turned outward
+about the head's own vertical axis (not the world's), so the rows of the two
+images stay level with each other: a towel vertex lies at most about half a pixel
+apart vertically in the two images (what remains is the keystone of the toe-out),
+and about 41 of 64 columns overlap at the towel, as in paper 001, Sec. III-F.
+tests/test_towel_stereo.py measures both on the projected cloth vertices.
 """
 
 from __future__ import annotations
@@ -49,9 +53,12 @@ BAR_CENTRE_Y_M = 0.12  # world y of position C (in front of the left shoulder)
 
 IMAGE_SIZE = (64, 64)  # paper 001, Sec. IV: stereo images of 64 x 64 x 3
 STEREO_BASELINE_M = 0.12  # ZED 2 baseline (Stereolabs data sheet)
-CAMERA_FOVY_DEG = 65.0
-CAMERA_TOE_OUT_RAD = 0.14  # each camera turned outward so ~41 of 64 columns overlap (paper 001, Sec. III-F)
-HEAD_LOOK_AT = np.array([0.40, BAR_CENTRE_Y_M, 0.90])  # world point the head faces: the towel at C
+# The three below are chosen together (a search over the projected towel vertices at A-E):
+# the wide field (the ZED 2 sees 110 deg across) keeps the towel inside both images at A
+# and E although each camera is turned outward; the toe-out then gives the 41-column overlap.
+CAMERA_FOVY_DEG = 105.0
+CAMERA_TOE_OUT_RAD = 0.304  # each camera turned outward about the head's vertical: 41 of 64 columns overlap
+HEAD_LOOK_AT = np.array([0.40, 0.09, 1.00])  # world point the head faces: the towel's middle, a little right of C
 OVERVIEW_POS, OVERVIEW_LOOK_AT = np.array([1.0, 0.8, 1.45]), np.array([0.25, 0.08, 0.95])  # checking only
 
 ARM_JOINTS = ("shoulder_yaw", "shoulder_pitch", "shoulder_roll", "upper_arm_yaw",
@@ -83,9 +90,10 @@ def _quat(rotation: np.ndarray) -> np.ndarray:
     return quat
 
 
-def _rot_z(angle: float) -> np.ndarray:
+def _rot_y(angle: float) -> np.ndarray:
+    """Rotation by `angle` [rad] about y: in a camera frame, a turn about the camera's own vertical."""
     c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def build_model(timestep: float) -> mujoco.MjModel:
@@ -95,13 +103,15 @@ def build_model(timestep: float) -> mujoco.MjModel:
     head = spec.body("head")
     view = HEAD_LOOK_AT - np.asarray(head.pos)
     yaw = float(np.arctan2(view[1], view[0]))
+    head_frame = _look_rotation(view)  # pitched down at the towel, its x axis (the baseline) level
     for name, side in (("left", 1.0), ("right", -1.0)):
         camera = spec.camera(name)
         camera.pos = [0.065 * np.cos(yaw) - side * STEREO_BASELINE_M / 2 * np.sin(yaw),
                       0.065 * np.sin(yaw) + side * STEREO_BASELINE_M / 2 * np.cos(yaw), 0.0]
         camera.fovy = CAMERA_FOVY_DEG
-        direction = _rot_z(side * CAMERA_TOE_OUT_RAD) @ view
-        camera.quat = _quat(_look_rotation(direction))
+        # toe-out about the head's vertical: a turn about the world vertical combined with
+        # the pitch would tilt the two images' rows against each other (1.8-5.2 px before)
+        camera.quat = _quat(head_frame @ _rot_y(side * CAMERA_TOE_OUT_RAD))
     spec.camera("overview").pos = OVERVIEW_POS
     spec.camera("overview").quat = _quat(_look_rotation(OVERVIEW_LOOK_AT - OVERVIEW_POS))
     return spec.compile()
