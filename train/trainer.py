@@ -146,6 +146,8 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
         if (run / CONFIG).is_file():
             raise RunError(f"{run}: a run exists already; add --resume to continue it or choose another --out")
         raise RunError(f"{run}: exists and is not empty; choose another --out")
+    if world > 1:
+        dist.barrier()  # every rank has looked at the run directory before rank 0 writes into it
     dataset = open_dataset(options.data)
     _check_streams(spec, dataset, config)
     train_samples = spec.load_samples(dataset, config, "train")

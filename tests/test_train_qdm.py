@@ -1,0 +1,112 @@
+"""QDM-RNN training: the loss falls, resume continues exactly, the ablations train, DDP matches one process."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from tests.train_datasets import record_stack
+from train.models import model_spec
+from train.models.qdm import QDMConfig
+from train.trainer import TrainOptions, train
+
+SMALL = {"bins": 200, "modality_hidden": 16, "union_hidden": 8}  # the paper's structure, smaller layers
+
+
+@pytest.fixture(scope="module")
+def stack_data(tmp_path_factory) -> Path:
+    """Three 2-second stack episodes at A, C, E; C is the validation split."""
+    root = tmp_path_factory.mktemp("qdm") / "stack"
+    record_stack(root, ["A", "C", "E"], steps=20, valid=["C"])
+    return root
+
+
+def _train(data: Path, out: Path, epochs: int, resume: bool = False, **config) -> list[dict[str, float]]:
+    spec = model_spec("qdm")
+    options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=2, learning_rate=3e-3, seed=1,
+                           checkpoint_every=2, device="cpu", resume=resume)
+    return train(spec, QDMConfig(**{**SMALL, **config}), options).rows
+
+
+def _losses(rows: list[dict[str, float]]) -> list[list[float]]:
+    return [[v for k, v in row.items() if k != "seconds"] for row in rows]
+
+
+def test_qdm_loss_falls_and_the_run_directory_holds_every_file(stack_data, tmp_path):
+    rows = _train(stack_data, tmp_path / "run", epochs=6)
+    assert rows[-1]["train_loss"] < rows[0]["train_loss"]
+    assert rows[-1]["valid_loss"] < rows[0]["valid_loss"]
+    names = {p.name for p in (tmp_path / "run").iterdir()}
+    assert {"config.json", "normalization.json", "checkpoint.pt", "best.pt", "metrics.csv", "loss.png"} <= names
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["model"] == "qdm" and config["config"]["bins"] == 200 and config["config"]["horizon"] == 3
+    normalization = json.loads((tmp_path / "run" / "normalization.json").read_text())
+    assert normalization["pose"]["names"] == ["y", "z", "gripper"] and normalization["image_hw"] == [40, 65]
+    with (tmp_path / "run" / "metrics.csv").open() as handle:
+        assert [int(r["epoch"]) for r in csv.DictReader(handle)] == [1, 2, 3, 4, 5, 6]
+
+
+def test_resume_continues_exactly_the_loss_curve_of_an_uninterrupted_run(stack_data, tmp_path):
+    noisy = {"pose_noise": 0.01, "image_noise": 4.0}  # the noise generator must be restored too
+    straight = _train(stack_data, tmp_path / "straight", epochs=4, **noisy)
+    _train(stack_data, tmp_path / "split", epochs=2, **noisy)
+    resumed = _train(stack_data, tmp_path / "split", epochs=4, resume=True)  # config comes from the run
+    assert _losses(resumed) == _losses(straight)
+    with (tmp_path / "split" / "metrics.csv").open() as handle:
+        assert [int(r["epoch"]) for r in csv.DictReader(handle)] == [1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("ablation", [{"hierarchy": False}, {"softmax": False}, {"horizon": 1}])
+def test_each_ablation_trains_and_its_loss_falls(stack_data, tmp_path, ablation):
+    rows = _train(stack_data, tmp_path / "run", epochs=4, **ablation)
+    assert rows[-1]["train_loss"] < rows[0]["train_loss"]
+
+
+def test_the_ablations_change_the_network_as_paper_000_describes():
+    spec, normalization = model_spec("qdm"), {"pose": {"low": [0, 0, 0], "high": [1, 1, 1]}}
+    full = spec.build(QDMConfig(), normalization)
+    assert full.pose_head.out_features == 3 * 3 * 2000  # T x (y, z, gripper) x N = 18,000 (paper 000)
+    assert spec.build(QDMConfig(softmax=False), normalization).pose_head.out_features == 9
+    assert spec.build(QDMConfig(horizon=1), normalization).pose_head.out_features == 3 * 2000
+    flat = spec.build(QDMConfig(hierarchy=False), normalization)
+    assert not hasattr(flat.rnn, "union") and flat.rnn.cell.hidden_size == 100
+
+
+@pytest.mark.slow  # two torchrun processes: about 30 s on the shared 2-core machine
+def test_two_ddp_processes_match_one_process_up_to_floating_point(stack_data, tmp_path):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    command = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port", "29517",
+               "-m", "train", "qdm", "--data", str(stack_data), "--out", str(tmp_path / "two"), "--epochs", "2",
+               "--batch-size", "2", "--lr", "3e-3", "--seed", "1", "--checkpoint-every", "2", "--device", "cpu",
+               "--bins", "200"]
+    one = _cli_one_process(stack_data, tmp_path / "one_cli")
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-2000:]
+    two = _read_metrics(tmp_path / "two" / "metrics.csv")
+    assert len(two) == len(one) == 2
+    for a, b in zip(_losses(one), _losses(two), strict=True):
+        assert b == pytest.approx(a, rel=1e-3, abs=1e-5)  # Adam rescales tiny gradient differences
+    weights_one = torch.load(tmp_path / "one_cli" / "checkpoint.pt", weights_only=True)["network"]
+    weights_two = torch.load(tmp_path / "two" / "checkpoint.pt", weights_only=True)["network"]
+    for name, tensor in weights_one.items():
+        torch.testing.assert_close(weights_two[name], tensor, rtol=1e-4, atol=1e-5)
+
+
+def _cli_one_process(data: Path, out: Path) -> list[dict[str, float]]:
+    """What the torchrun command line trains (the CLI's hidden sizes), in this process."""
+    spec = model_spec("qdm")
+    options = TrainOptions(data=data, out=out, epochs=2, batch_size=2, learning_rate=3e-3, seed=1,
+                           checkpoint_every=2, device="cpu")
+    return train(spec, QDMConfig(bins=200), options).rows
+
+
+def _read_metrics(path: Path) -> list[dict[str, float]]:
+    with path.open() as handle:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
