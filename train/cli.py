@@ -119,3 +119,6 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
                          "sigma_bins": sigma_bins, "points": points, "camera": camera, "pose_noise": pose_noise,
                          "image_noise": image_noise},
                  data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device)
+
+
+import train.ssarnn_cli  # noqa: E402, F401  registers `ssarnn` (its own module: Table I and its loss weights)

@@ -1,0 +1,189 @@
+"""Stochastic SARNN (paper 001): the NLL, the overlap restriction, the disparity loss, Table I's models, the policy."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from dpl_data.dataset import Dataset
+from tests.train_datasets import record_dataset
+from train.errors import TrainError
+from train.models import model_spec
+from train.models.ssarnn import SSARNNConfig, StochasticSARNN, disparity_losses, gaussian_nll, ssarnn_losses
+from train.policy import load_policy
+from train.ssarnn_cli import TABLE_I, resolve_table_row
+from train.trainer import TrainOptions, train
+
+SMALL = {"channels": (4, 8), "point_hidden": 16, "joint_hidden": 16, "union_hidden": 8}  # the structure, smaller
+
+
+@pytest.fixture(scope="module")
+def towel_data(tmp_path_factory) -> Path:
+    """Two 2-second towel expert episodes (A and E, 21 frames of 64 x 64 stereo) written with dpl_data."""
+    root = tmp_path_factory.mktemp("ssarnn") / "towel"
+    record_dataset(root, "towel", ["A", "E"], steps=20)
+    return root
+
+
+def _config(model: int, **extra) -> SSARNNConfig:
+    return SSARNNConfig(**resolve_table_row(model, None, None, None), **{**SMALL, **extra})
+
+
+def _train(data: Path, out: Path, config: SSARNNConfig, epochs: int, lr: float = 3e-3) -> list[dict[str, float]]:
+    options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=2, learning_rate=lr, seed=0,
+                           checkpoint_every=epochs, device="cpu")
+    return train(model_spec("ssarnn"), config, options).rows
+
+
+def test_gaussian_nll_matches_a_hand_computation() -> None:
+    mean, var, target = torch.tensor([0.2, -0.5]), torch.tensor([0.5, 2.0]), torch.tensor([0.7, -0.5])
+    hand = [0.5 * math.log(2 * math.pi * 0.5) + 0.5**2 / (2 * 0.5), 0.5 * math.log(2 * math.pi * 2.0) + 0.0]
+    assert gaussian_nll(mean, torch.log(var), target).tolist() == pytest.approx(hand, rel=1e-6)
+
+
+def test_nll_is_least_at_the_variance_of_the_errors() -> None:
+    """d NLL / d var = 0 at var = (y - mean)^2: the variance head learns the squared error."""
+    log_vars = torch.linspace(-4, 2, 601)
+    nll = gaussian_nll(torch.zeros(601), log_vars, torch.full((601,), 0.3))
+    assert math.exp(float(log_vars[nll.argmin()])) == pytest.approx(0.09, rel=0.02)
+
+
+def test_points_cannot_leave_the_overlap_columns() -> None:
+    """A bright spot far outside the overlap and decoder logits pushed to +-50 still give points inside it."""
+    torch.manual_seed(0)
+    network = StochasticSARNN(SSARNNConfig(**SMALL), (64, 64), overlap_px=41)
+    images = torch.rand(3, 2, 3, 64, 64) * 0.1
+    images[:, 0, :, :, :10] = 1.0  # left image: bright in its leftmost columns (outside its overlap)
+    images[:, 1, :, :, -10:] = 1.0  # right image: bright in its rightmost columns
+    encoded, _ = network.encoder(images)
+    with torch.no_grad():
+        for sign in (50.0, -50.0):
+            network.point_head.bias.fill_(sign)
+            out, _ = network.step(images, torch.zeros(3, 9), network.initial_state(3))
+            for points in (network.windows.to_image(encoded), network.windows.to_image(out["decoded"])):
+                columns = points[..., 0] * 63
+                assert columns[:, 0].min() >= 23 - 1e-4 and columns[:, 0].max() <= 63 + 1e-4  # left: right 41
+                assert columns[:, 1].min() >= -1e-4 and columns[:, 1].max() <= 40 + 1e-4  # right: left 41
+
+
+def test_disparity_loss_is_zero_for_identical_point_sets_and_the_mse_otherwise() -> None:
+    points = torch.rand(2, 5, 1, 4, 2).expand(2, 5, 2, 4, 2).clone()  # (B, S, left/right, K, 2)
+    mask = torch.ones(2, 5)
+    loss_x, loss_y = disparity_losses(points, mask)
+    assert loss_x.tolist() == [0.0, 0.0] and loss_y.tolist() == [0.0, 0.0]
+    points[:, :, 1, :, 0] += 0.1
+    loss_x, loss_y = disparity_losses(points, mask)
+    assert loss_x.tolist() == pytest.approx([0.01, 0.01], rel=1e-4) and loss_y.tolist() == [0.0, 0.0]
+
+
+def test_model_1_is_sarnn_with_one_camera_and_no_variance_head() -> None:
+    config = _config(1)
+    network = StochasticSARNN(config, (64, 64), overlap_px=41)
+    assert config.cameras == ("left",) and network.var_head is None and not config.disparity
+    assert model_spec("ssarnn").required_streams(config) == ["obs/images/left", "obs/joints", "obs/gripper"]
+    out = network(torch.rand(1, 3, 1, 3, 64, 64), torch.zeros(1, 3, 9))
+    assert out["log_var"] is None and out["images"].shape == (1, 2, 1, 3, 64, 64)
+    assert out["encoded"].shape == (1, 3, 1, 5, 2)
+    six = StochasticSARNN(_config(6), (64, 64), overlap_px=41)
+    assert six.var_head is not None and six.cams == 2
+
+
+def test_table_i_rows_and_refused_combinations() -> None:
+    assert {m: tuple(resolve_table_row(m, None, None, None).values()) for m in TABLE_I} == TABLE_I
+    assert resolve_table_row(6, None, False, None) == {"camera": "stereo", "variance": False, "disparity": True}
+    with pytest.raises(TrainError, match="two cameras"):
+        SSARNNConfig(camera="mono", disparity=True)
+    with pytest.raises(TrainError, match="1..6"):
+        resolve_table_row(7, None, None, None)
+
+
+def test_frame_by_frame_reference_computes_the_same_outputs() -> None:
+    torch.manual_seed(0)
+    network = StochasticSARNN(SSARNNConfig(**SMALL), (64, 64), overlap_px=41)
+    images, joints = torch.rand(2, 4, 2, 3, 64, 64), torch.rand(2, 4, 9) * 2 - 1
+    batched, single = network(images, joints), network(images, joints, frame_by_frame=True)
+    for key in batched:
+        assert torch.allclose(batched[key], single[key], atol=1e-5), key
+
+
+@pytest.mark.parametrize("model", sorted(TABLE_I))
+def test_each_table_i_model_trains_and_its_loss_falls(towel_data, tmp_path, model) -> None:
+    rows = _train(towel_data, tmp_path / "run", _config(model), epochs=4)
+    assert rows[-1]["train_loss"] < rows[0]["train_loss"]
+    assert rows[-1]["train_joint_error"] < rows[0]["train_joint_error"]
+    assert ("train_disparity" in rows[0]) == (model in (5, 6))
+
+
+def test_overlap_comes_from_the_manifest_else_the_paper(towel_data, tmp_path) -> None:
+    spec, dataset = model_spec("ssarnn"), Dataset(towel_data)
+    samples = spec.load_samples(dataset, _config(6), "train")
+    assert spec.fit_normalization(samples, _config(6))["stereo"]["overlap_px"] == 41  # no calibration: paper 001
+    copy = tmp_path / "towel"
+    subprocess.run(["cp", "-r", str(towel_data), str(copy)], check=True)
+    Dataset(copy).update(stereo={"overlap_px": 38})
+    normalization = spec.fit_normalization(spec.load_samples(Dataset(copy), _config(6), "train"), _config(6))
+    assert normalization["stereo"] == {"overlap_px": 38, "source": "dataset.json stereo.overlap_px"}
+    forced = spec.load_samples(Dataset(copy), _config(6, overlap_px=30), "train")
+    assert spec.fit_normalization(forced, _config(6))["stereo"]["overlap_px"] == 30
+
+
+def test_policy_returns_mean_joints_and_exposes_variance_points_and_images(towel_data, tmp_path) -> None:
+    _train(towel_data, tmp_path / "run", _config(6), epochs=1)
+    policy = load_policy(tmp_path / "run")
+    with Dataset(towel_data).open_episode(0) as episode:
+        obs = {name: episode[name][3] for name in ("obs/joints", "obs/gripper")}
+        obs.update({f"obs/images/{c}": episode.frames(c)[3] for c in ("left", "right")})
+    policy.reset()
+    command = policy.step(obs)
+    assert command.shape == (1, 9) and len(policy.names) == 9 and policy.names[-1] == "gripper"
+    assert policy.variance.shape == (9,) and np.all(policy.variance > 0)
+    assert policy.points["encoder"].shape == (2, 5, 2) and policy.points["decoder"].shape == (2, 5, 2)
+    assert policy.predicted_images.shape == (2, 64, 64, 3) and policy.predicted_images.dtype == np.uint8
+    left_columns = policy.points["decoder"][0, :, 0] * 63
+    assert left_columns.min() >= 23 - 1e-3
+
+
+def test_dpl_train_ssarnn_without_a_dataset_says_how_to_record_one(tmp_path) -> None:
+    env = {"DPL_DATA": str(tmp_path / "data"), "PATH": str(Path(sys.executable).parent)}
+    result = subprocess.run([sys.executable, "-m", "dpl_data.cli", "train", "ssarnn"], capture_output=True,
+                            text=True, env=env, cwd=tmp_path)
+    assert result.returncode == 2
+    assert "dpl record --task towel" in result.stderr and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_overfit_on_one_episode_reaches_a_small_joint_error(towel_data, tmp_path) -> None:
+    """Model 6 on episode A alone: the joint error falls below 0.05 in normalized [-1, 1] units (2.5 % of
+    the range)."""
+    spec, dataset = model_spec("ssarnn"), Dataset(towel_data)
+    config = SSARNNConfig(**SMALL)
+    samples = spec.load_samples(dataset, config, "train")[:1]
+    network = spec.build(config, spec.fit_normalization(samples, config))
+    optimizer = torch.optim.Adam(network.parameters(), lr=3e-3)
+    batch = spec.collate(samples, config)
+    for _ in range(300):
+        losses = spec.losses(network, batch, config, None)
+        optimizer.zero_grad()
+        losses["loss"].sum().backward()
+        optimizer.step()
+    assert float(spec.losses(network, batch, config, None)["joint_error"]) < 0.05
+
+
+def test_ssarnn_losses_report_every_term(towel_data) -> None:
+    spec = model_spec("ssarnn")
+    config = _config(6)
+    samples = spec.load_samples(Dataset(towel_data), config, "train")
+    network = spec.build(config, spec.fit_normalization(samples, config))
+    losses = spec.losses(network, spec.collate(samples, config), config, None)
+    assert set(losses) == {"loss", "image", "points", "joints", "disparity", "joint_error"}
+    total = (0.1 * losses["image"] + 0.1 * losses["points"] + losses["joints"] + losses["disparity"])
+    assert torch.allclose(losses["loss"], total)
+    assert ssarnn_losses is not None and json.dumps(config.__dict__)
