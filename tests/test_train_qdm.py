@@ -110,3 +110,12 @@ def _cli_one_process(data: Path, out: Path) -> list[dict[str, float]]:
 def _read_metrics(path: Path) -> list[dict[str, float]]:
     with path.open() as handle:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def test_one_qdm_step_at_60x45_costs_what_paper_000_reports_within_5_percent():
+    from train.report import PAPER_FLOPS, parameter_groups, step_cost
+
+    row = step_cost(QDMConfig(), 45, 60)
+    assert row.step_flops == pytest.approx(PAPER_FLOPS[(45, 60)], rel=0.05)
+    assert row.by_module["encoder"] > 0.9 * row.step_flops  # the CNN is the cost, as the paper's scaling shows
+    assert parameter_groups(QDMConfig())["pose_head"] == 50 * 18_000 + 18_000
