@@ -35,6 +35,7 @@ LrOpt = Annotated[float | None, typer.Option("--lr", help="Adam learning rate")]
 SeedOpt = Annotated[int, typer.Option("--seed", help="initialization, shuffling and noise")]
 EveryOpt = Annotated[int, typer.Option("--checkpoint-every", help="epochs between checkpoint.pt writes")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="auto | cpu | cuda")]
+ThreadsOpt = Annotated[int | None, typer.Option("--threads", help="torch CPU threads (default: the model's)")]
 
 
 def data_root() -> Path:
@@ -47,7 +48,7 @@ def runs_root() -> Path:
 
 def run_training(model: str, config_values: dict[str, Any], data: Path | None, epochs: int | None, quick: bool,
                  out: Path | None, resume: bool, batch_size: int | None, lr: float | None, seed: int,
-                 checkpoint_every: int, device: str) -> None:
+                 checkpoint_every: int, device: str, threads: int | None = None) -> None:
     """The shared body of every `dpl train MODEL` command."""
     from train.models import model_spec
     from train.run_dir import latest_run, new_run_path
@@ -67,7 +68,7 @@ def run_training(model: str, config_values: dict[str, Any], data: Path | None, e
     config = spec.config(**config_values)
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=batch_size or spec.batch_size,
                            learning_rate=lr or spec.learning_rate, seed=seed, checkpoint_every=checkpoint_every,
-                           device=device, resume=resume)
+                           device=device, resume=resume, threads=threads)
     if options.batch_size < 1 or not options.learning_rate > 0:
         raise TrainError(f"--batch-size must be >= 1 and --lr > 0, "
                          f"got {options.batch_size} and {options.learning_rate}")
@@ -101,7 +102,7 @@ def _train_with_progress(spec: Any, config: Any, options: Any) -> None:
 @app.command()
 def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False, out: OutOpt = None,
         resume: ResumeOpt = False, batch_size: BatchOpt = None, lr: LrOpt = None, seed: SeedOpt = 0,
-        checkpoint_every: EveryOpt = 50, device: DeviceOpt = "auto",
+        checkpoint_every: EveryOpt = 50, device: DeviceOpt = "auto", threads: ThreadsOpt = None,
         hierarchy: Annotated[bool, typer.Option("--hierarchy/--no-hierarchy", help="ablation: one LSTM")] = True,
         softmax: Annotated[bool, typer.Option("--softmax/--no-softmax",
                                               help="ablation: regress each pose value (MSE)")] = True,
@@ -118,4 +119,22 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
     run_training("qdm", {"hierarchy": hierarchy, "softmax": softmax, "horizon": horizon, "bins": bins,
                          "sigma_bins": sigma_bins, "points": points, "camera": camera, "pose_noise": pose_noise,
                          "image_noise": image_noise},
-                 data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device)
+                 data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads)
+
+
+@app.command()
+def lstm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False, out: OutOpt = None,
+         resume: ResumeOpt = False, batch_size: BatchOpt = None, lr: LrOpt = None, seed: SeedOpt = 0,
+         checkpoint_every: EveryOpt = 10, device: DeviceOpt = "auto", threads: ThreadsOpt = None,
+         nx: Annotated[int, typer.Option("--nx", help="input window, frames")] = 10,
+         ny: Annotated[int, typer.Option("--ny", help="output window, frames (<= nx)")] = 10,
+         hidden: Annotated[int, typer.Option("--hidden", help="LSTM units")] = 50,
+         stride: Annotated[int, typer.Option("--stride", help="frames between window starts")] = 1,
+         filter_sigma: Annotated[float, typer.Option("--filter-sigma",
+                                                     help="Gaussian filter over time, seconds (0: none)")] = 0.2,
+         input_noise: Annotated[float, typer.Option("--input-noise",
+                                                    help="input noise std, normalized [0, 1] units")] = 0.0) -> None:
+    """Handover LSTM-RNN (paper 002): human palm and elbow windows in, robot joint windows out."""
+    run_training("lstm", {"nx": nx, "ny": ny, "hidden": hidden, "stride": stride, "filter_sigma_s": filter_sigma,
+                          "input_noise": input_noise},
+                 data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads)

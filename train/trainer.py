@@ -64,6 +64,7 @@ class TrainOptions:
     checkpoint_every: int = 50
     device: str = "auto"
     resume: bool = False
+    threads: int | None = None  # torch CPU threads (None: the model's preference, else torch's default)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -133,6 +134,9 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
     """Train `spec` with `config` on `options.data` into `options.out` (or continue it with `options.resume`)."""
     rank, world = _distributed()
     device = _device(options.device, rank)
+    threads = options.threads or spec.cpu_threads
+    if device.type == "cpu" and threads:
+        torch.set_num_threads(threads)
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     run = options.out

@@ -51,6 +51,8 @@ class ModelSpec:
         noise_seed is None for evaluation, else inputs get the config's training noise.
     make_policy(network, config, normalization) -> a Policy.
     epochs: the paper's default; quick: config and trainer overrides for `--quick`.
+    cpu_threads: torch threads on the CPU (None: torch's default); small networks run faster on one
+        thread than on several that wait for each other (measured 40x on the lstm under load).
     """
 
     name: str
@@ -67,3 +69,4 @@ class ModelSpec:
     batch_size: int = 8
     learning_rate: float = 1e-3
     quick: dict[str, Any] = field(default_factory=dict)
+    cpu_threads: int | None = None
