@@ -138,3 +138,19 @@ def lstm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False
     run_training("lstm", {"nx": nx, "ny": ny, "hidden": hidden, "stride": stride, "filter_sigma_s": filter_sigma,
                           "input_noise": input_noise},
                  data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads)
+
+
+@app.command()
+def promp(data: DataOpt = None, out: OutOpt = None,
+          weights: Annotated[int, typer.Option("--weights", help="basis functions per dimension")] = 10,
+          samples: Annotated[int, typer.Option("--samples", help="phase points per demonstration")] = 100) -> None:
+    """Interaction ProMP (paper 002's baseline): fitted in closed form, conditioned on the human's motion."""
+    from train.baselines.promp import PrompConfig, train_promp
+    from train.run_dir import new_run_path
+
+    data = data if data is not None else data_root() / "handover"
+    if not (data / "dataset.json").is_file():
+        raise TrainError(f"{data}: no dataset; record one with `dpl record --task handover` or give --data DIR")
+    run = train_promp(data, out or new_run_path(runs_root(), "promp"),
+                      PrompConfig(weights_per_dim=weights, samples=samples))
+    typer.echo(f"{run}: fitted; {(run / 'metrics.csv').read_text().splitlines()[-1]}")

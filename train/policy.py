@@ -31,7 +31,7 @@ def load_policy(run: str | os.PathLike[str], weights: str = "best") -> Policy:
     if weights not in ("best", "last"):
         raise RunError(f"weights must be 'best' or 'last', got {weights!r}")
     network = spec.build(config, stored["normalization"])
-    if any(True for _ in network.parameters()):
+    if network.state_dict():
         load_network_state(network, load_checkpoint(path, spec.name)["network"], path)
     network.eval()
     return spec.make_policy(network, config, stored["normalization"])

@@ -13,6 +13,7 @@ from train.models.spec import ModelSpec, Policy
 _REGISTRY = {
     "qdm": "train.models.qdm_spec:SPEC",
     "lstm": "train.models.lstm_spec:SPEC",
+    "promp": "train.baselines.promp:SPEC",
 }
 MODELS: tuple[str, ...] = tuple(_REGISTRY)
 

@@ -1,0 +1,1 @@
+"""Baselines the papers compare against: paper 002's interaction ProMP."""
