@@ -25,6 +25,7 @@ from train.cli import (
     QuickOpt,
     ResumeOpt,
     SeedOpt,
+    ThreadsOpt,
     app,
     data_root,
     run_training,
@@ -67,7 +68,7 @@ def _say_overlap_source(data: Path | None, overlap_px: int | None) -> None:
 @app.command()
 def ssarnn(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False, out: OutOpt = None,
            resume: ResumeOpt = False, batch_size: BatchOpt = None, lr: LrOpt = None, seed: SeedOpt = 0,
-           checkpoint_every: EveryOpt = 50, device: DeviceOpt = "auto",
+           checkpoint_every: EveryOpt = 50, device: DeviceOpt = "auto", threads: ThreadsOpt = None,
            model: Annotated[int, typer.Option("--model", help="paper 001 Table I row: 1 SARNN (mono) .. "
                                                                "6 proposed (stereo, variance, disparity)")] = 6,
            camera: Annotated[str | None, typer.Option("--camera", help="mono | stereo (default: the row's)")] = None,
@@ -95,4 +96,5 @@ def ssarnn(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = Fal
     values.update(overlap_px=overlap_px, points=points, alpha_image=alpha_image, alpha_point=alpha_point,
                   alpha_joint=alpha_joint, alpha_x=alpha_x, alpha_y=alpha_y, image_noise=image_noise,
                   joint_noise=joint_noise)
-    run_training("ssarnn", values, data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device)
+    run_training("ssarnn", values, data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device,
+                 threads)
