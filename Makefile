@@ -6,7 +6,8 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.dpl-installed
-GL_PACKAGES := libegl1 libopengl0 libgl1-mesa-dri libosmesa6
+# Debian packages: offscreen GL for MuJoCo, and hdf5-tools (h5dump: the test that HDF5 1.10 reads our files)
+SYSTEM_PACKAGES := libegl1 libopengl0 libgl1-mesa-dri libosmesa6 hdf5-tools
 DEMO_DIR := out/demo
 
 export MUJOCO_GL ?= egl
@@ -17,10 +18,10 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 system-libs:
-	@if ! dpkg -s $(GL_PACKAGES) >/dev/null 2>&1; then \
-		echo "installing offscreen GL libraries: $(GL_PACKAGES)"; \
+	@if ! dpkg -s $(SYSTEM_PACKAGES) >/dev/null 2>&1; then \
+		echo "installing system packages: $(SYSTEM_PACKAGES)"; \
 		if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
-		$$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $(GL_PACKAGES); \
+		$$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $(SYSTEM_PACKAGES); \
 	fi
 
 # torch first, pinned, so that nothing later pulls a multi-GB CUDA build.

@@ -32,6 +32,10 @@ from dpl_data.schema import coerce_frame, is_image, normalize_attributes, spec_f
 from dpl_data.storage_layout import layout_for
 
 PARTIAL_SUFFIX = ".partial"
+# SWMR needs superblock version 3, which HDF5 1.10 introduced; capping the format at 1.10 keeps every
+# object readable by the 1.10 tools users have (h5dump, HDFView, MATLAB): with "latest" the HDF5 2.0
+# inside h5py encodes the bool attributes in a datatype version that 1.10 and 1.12 cannot read.
+HDF5_LIBVER = ("v110", "v110")
 # Default block size: about 4 MiB of frames (fewer, larger HDF5 writes), 16 to 256 frames.
 BLOCK_BYTES = 4 * 2**20
 BLOCK_FRAMES_RANGE = (16, 256)
@@ -106,7 +110,7 @@ class EpisodeWriter:
         if not self.path.parent.is_dir():
             raise EpisodeFileError(f"{self.path.parent}: no such directory")
         try:
-            self._file: h5py.File | None = h5py.File(self.partial, "w-", libver="latest")
+            self._file: h5py.File | None = h5py.File(self.partial, "w-", libver=HDF5_LIBVER)
         except (OSError, FileExistsError) as exc:
             raise EpisodeFileError(f"{self.partial}: cannot create ({exc})") from exc
         for key, value in self.attrs.items():
