@@ -4,7 +4,8 @@ Other packages (and third parties) add commands through the entry-point group
 `dpl.commands` (name = "module:typer_app"); a plug-in is imported only when its
 command runs, so `dpl info` never imports torch or mujoco.
 
-Every DplError becomes one line on stderr and exit code 2; so do usage errors.
+Every DplError becomes one line on stderr and exit code 2; so do usage errors and
+the file system's refusals (OSError: permissions, a full disk).
 """
 
 from __future__ import annotations
@@ -171,6 +172,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("dpl: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # the file system said no (permissions, a full disk, a path gone): bad input, not a bug
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"dpl: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except Exception as exc:  # a bug: still one line, with a way to see the traceback
         if os.environ.get("DPL_DEBUG"):
             raise

@@ -13,11 +13,12 @@ import numpy as np  # noqa: E402
 
 from dpl_data.episode_reader import read_episode  # noqa: E402
 from dpl_data.errors import DplError  # noqa: E402
+from dpl_data.input_paths import require_new_output  # noqa: E402
 
 
 def render_contact_sheet(episode_path: str | os.PathLike[str], out: str | os.PathLike[str], columns: int = 8) -> Path:
     """Write a PNG: one row of `columns` evenly spaced frames per camera, then one plot per numeric stream."""
-    out = Path(out)
+    out = require_new_output(out)
     if out.suffix.lower() != ".png":
         raise DplError(f"{out}: the contact sheet is a PNG; give a .png name")
     if not out.parent.is_dir():

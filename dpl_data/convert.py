@@ -13,8 +13,8 @@ complete, so a bad input or a crash leaves no half-written destination behind.
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -24,6 +24,7 @@ from dpl_data.dataset import EPISODE_NAME, EPISODES, MANIFEST, Dataset, episode_
 from dpl_data.episode_reader import read_episode
 from dpl_data.episode_writer import EpisodeWriter
 from dpl_data.errors import ConversionError, SchemaError
+from dpl_data.input_paths import DIRECTORY, FILE, MISSING, path_kind, require_new_output
 from dpl_data.mcap_export import check_jpeg_quality, write_episode_mcap
 from dpl_data.mcap_import import McapInfo, import_mcap_episode, read_mcap_info
 from dpl_data.robomimic_export import export_robomimic
@@ -72,10 +73,11 @@ class _Source:
 
 
 def _find_source(src: Path) -> _Source:
-    if not src.exists():
+    kind = path_kind(src)
+    if kind == MISSING:
         raise ConversionError(f"{src}: no such file or directory")
-    if src.is_dir():
-        if (src / MANIFEST).is_file():
+    if kind == DIRECTORY:
+        if path_kind(src / MANIFEST) != MISSING:
             dataset = open_dataset(src)
             items = [(dataset.episode_path(e), str(e.get("split", "train"))) for e in dataset.episodes]
             if not items:
@@ -94,13 +96,33 @@ def _find_source(src: Path) -> _Source:
                           "expected a dataset directory, an episode .h5, a .mcap or a directory of .mcap files")
 
 
-def _check_destination(out: Path) -> None:
-    if out.is_dir() and any(out.iterdir()):
+def _check_destination(out: Path, src: Path) -> None:
+    require_new_output(out, ConversionError)
+    kind = path_kind(out)
+    where = out.parent.resolve() / out.name
+    if where.is_relative_to(src.resolve()):
+        raise ConversionError(f"{out}: lies inside the source {src}; choose a destination outside it")
+    if kind == DIRECTORY and any(out.iterdir()):
         raise ConversionError(f"{out}: exists and is not empty; choose a new destination")
-    if out.is_file() and out.stat().st_size > 0:
+    if kind == FILE and out.stat().st_size > 0:
         raise ConversionError(f"{out}: exists already; choose a new destination")
-    if not out.parent.is_dir():
+    if path_kind(out.parent) != DIRECTORY:
         raise ConversionError(f"{out.parent}: no such directory")
+
+
+def _hidden_dir_beside(out: Path) -> Path:
+    """A new hidden directory next to `out`, with the mode the umask gives (mkdtemp would make it 0700,
+    and the staging directory becomes the output)."""
+    for _ in range(100):
+        path = out.parent / f".{out.name}.{secrets.token_hex(4)}.tmp"
+        try:
+            path.mkdir(mode=0o777)
+            return path
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise ConversionError(f"{out.parent}: cannot write the output there ({exc.strerror or exc})") from exc
+    raise ConversionError(f"{out.parent}: cannot find a free temporary name")
 
 
 @contextmanager
@@ -108,7 +130,7 @@ def _staging_dir(out: Path) -> Iterator[Path]:
     """A hidden directory beside `out` that becomes `out` on success and vanishes on failure."""
     if out.exists() and not out.is_dir():
         raise ConversionError(f"{out}: exists and is a file; the output is a directory")
-    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+    staging = _hidden_dir_beside(out)
     try:
         yield staging
         os.replace(staging, out)  # replaces an empty directory; `out` appears complete or not at all
@@ -220,7 +242,7 @@ def convert(
     check_jpeg_quality(jpeg_quality)
     src, out = Path(src), Path(out)
     source = _find_source(src)
-    _check_destination(out)
+    _check_destination(out, src)
     if source.kind == "mcap" and to == "mcap":
         raise ConversionError(f"{src}: is MCAP already; convert it --to hdf5 first")
     count = len(source.items)
@@ -247,7 +269,7 @@ def convert(
         return ConversionReport(src, to, out, count, frames, files, skipped_topics)
     # robomimic
     if source.kind == "mcap":
-        staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+        staging = _hidden_dir_beside(out)
         try:
             written, skipped_topics = _import_mcaps(source, staging, progress, 2 * count)
             dataset = Dataset(staging)

@@ -15,6 +15,7 @@ import json
 import os
 import re
 import tempfile
+import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -24,7 +25,9 @@ import numpy as np
 
 from dpl_data.episode_reader import Episode, read_episode
 from dpl_data.episode_writer import EpisodeWriter, fsync_path
-from dpl_data.errors import DatasetError, DplError
+from dpl_data.errors import DatasetError, DplError, SchemaError
+from dpl_data.input_paths import DIRECTORY, FILE, MISSING, path_kind, require_directory, require_file
+from dpl_data.manifest_schema import check_manifest, positive_number
 from dpl_data.schema import stream_difference
 
 MANIFEST = "dataset.json"
@@ -33,6 +36,17 @@ EPISODES = "episodes"
 MANIFEST_VERSION = 1
 SPLITS = ("train", "valid", "test")
 EPISODE_NAME = re.compile(r"^episode_(\d{6,})\.h5$")
+LOCK_TIMEOUT_S = 30.0  # how long a writer waits for another one's lock before giving up
+LOCK_POLL_S = 0.01
+
+
+def _inside_episodes(root: Path, file: str) -> Path:
+    """The path of a manifest's episode file, refused if it (or a symlink it is) leaves `root/episodes`."""
+    path = (root / file).resolve()
+    if not path.is_relative_to((root / EPISODES).resolve()):
+        raise DatasetError(f"{root / MANIFEST}: episode path {file!r} leaves the dataset directory "
+                           "(or links outside the dataset)")
+    return path
 
 
 def episode_filename(index: int) -> str:
@@ -91,11 +105,10 @@ class Dataset:
     """An open dataset directory. `Dataset.create` makes one, `Dataset(root)` opens one."""
 
     def __init__(self, root: str | os.PathLike[str]) -> None:
-        self.root = Path(root)
+        self.root = require_directory(root, "a dataset directory", DatasetError)
+        self.lock_timeout_s = LOCK_TIMEOUT_S
         path = self.root / MANIFEST
-        if not self.root.is_dir():
-            raise DatasetError(f"{self.root}: no such dataset directory")
-        if not path.is_file():
+        if path_kind(path) == MISSING:
             raise DatasetError(f"{path}: missing manifest (run dpl repair {self.root} to rebuild it)")
         self.manifest = self._load_manifest(path)
 
@@ -117,18 +130,19 @@ class Dataset:
 
     @staticmethod
     def _load_manifest(path: Path) -> dict[str, Any]:
+        """Read and check the whole manifest (manifest_schema) before any of it is used."""
+        require_file(path, "the manifest file", DatasetError)
         try:
             manifest = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise DatasetError(f"{path}: unreadable manifest ({exc.__class__.__name__}); run dpl repair") from exc
-        if not isinstance(manifest, dict) or manifest.get("dpl_dataset") != MANIFEST_VERSION:
-            raise DatasetError(f"{path}: not a dpl manifest (dpl_dataset != {MANIFEST_VERSION})")
-        episodes = manifest.get("episodes")
-        if not isinstance(episodes, list):
-            raise DatasetError(f"{path}: 'episodes' must be a list")
-        for entry in episodes:
-            if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
-                raise DatasetError(f"{path}: every episode entry needs a 'file'")
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+            why = "nested too deeply" if isinstance(exc, RecursionError) else exc.__class__.__name__
+            raise DatasetError(f"{path}: unreadable manifest ({why}); run dpl repair") from exc
+        try:
+            check_manifest(manifest, MANIFEST_VERSION)
+        except SchemaError as exc:
+            raise DatasetError(f"{path}: {exc}") from exc
+        for entry in manifest["episodes"]:
+            _inside_episodes(path.parent, entry["file"])
         return manifest
 
     # --- paths --------------------------------------------------------------------
@@ -147,11 +161,7 @@ class Dataset:
 
     def episode_path(self, entry: Mapping[str, Any] | str) -> Path:
         """The file of a manifest entry, refused if it points outside the dataset (untrusted input)."""
-        file = entry if isinstance(entry, str) else entry["file"]
-        path = (self.root / file).resolve()
-        if not path.is_relative_to((self.root / EPISODES).resolve()):
-            raise DatasetError(f"{self.root / MANIFEST}: episode path {file!r} leaves the dataset directory")
-        return path
+        return _inside_episodes(self.root, entry if isinstance(entry, str) else entry["file"])
 
     def open_episode(self, entry: Mapping[str, Any] | str | int) -> Episode:
         if isinstance(entry, int):
@@ -175,13 +185,27 @@ class Dataset:
 
     @contextmanager
     def lock(self) -> Iterator[None]:
-        """Exclusive lock on the dataset; refused at once (not waited for) if another writer holds it."""
-        handle = open(self.root / LOCK, "a")
+        """Exclusive lock on the dataset, waited for up to `lock_timeout_s` [s] while another writer holds it.
+
+        flock has no timeout of its own, so the wait polls every 10 ms: a writer
+        holds the lock only to pick an episode number or rewrite the manifest
+        (milliseconds), so a timeout means a stuck process, named in the error.
+        """
         try:
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError as exc:
-                raise DatasetError(f"{self.root}: another process is writing this dataset ({LOCK} is held)") from exc
+            handle = open(self.root / LOCK, "a")
+        except OSError as exc:
+            raise DatasetError(f"{self.root}: cannot write the dataset ({exc.strerror or exc})") from exc
+        try:
+            deadline = time.monotonic() + self.lock_timeout_s
+            while True:
+                try:
+                    fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError as exc:
+                    if time.monotonic() >= deadline:
+                        raise DatasetError(f"{self.root}: another process has held {LOCK} for over "
+                                           f"{self.lock_timeout_s:g} s; is a writer stuck?") from exc
+                    time.sleep(LOCK_POLL_S)
             yield
         finally:
             handle.close()
@@ -259,20 +283,38 @@ class Dataset:
 
     # --- rebuilding ---------------------------------------------------------------
 
+    @staticmethod
+    def check_rebuildable(root: str | os.PathLike[str]) -> list[Path]:
+        """The episode files a rebuild would enter, after the checks that need no HDF5: a dataset directory,
+        a manifest that is a file or absent, episodes that are regular files inside `episodes/`."""
+        root = require_directory(root, "a dataset directory", DatasetError)
+        if path_kind(root / EPISODES) != DIRECTORY:
+            raise DatasetError(f"{root}: no {EPISODES}/ directory; not a dataset")
+        if path_kind(root / MANIFEST) == DIRECTORY:
+            raise DatasetError(f"{root / MANIFEST}: is a directory, expected the manifest file; move it away")
+        files = sorted(p for p in (root / EPISODES).glob("episode_*.h5") if EPISODE_NAME.match(p.name))
+        for path in files:
+            _inside_episodes(root, f"{EPISODES}/{path.name}")
+            require_file(path, "an episode file", DatasetError)
+        return files
+
     @classmethod
     def rebuild(cls, root: str | os.PathLike[str], task: str | None = None, rate_hz: float | None = None) -> Dataset:
-        """Make the manifest anew from the episode files, keeping splits and added keys where readable."""
+        """Make the manifest anew from the episode files, keeping splits and added keys where readable.
+
+        task and rate come from the episodes, else from the old manifest (even one that
+        fails the schema, if those two fields are sound); with neither, rebuild refuses.
+        """
         root = Path(root)
-        if not (root / EPISODES).is_dir():
-            raise DatasetError(f"{root}: no {EPISODES}/ directory; not a dataset")
+        files = cls.check_rebuildable(root)
+        manifest_kind = path_kind(root / MANIFEST)
         old: dict[str, Any] = {}
-        if (root / MANIFEST).is_file():
+        if manifest_kind == FILE:
             try:
                 old = cls._load_manifest(root / MANIFEST)
             except DatasetError:
                 old = {}
         splits = {e["file"]: e.get("split", "train") for e in old.get("episodes", [])}
-        files = sorted(p for p in (root / EPISODES).glob("episode_*.h5") if EPISODE_NAME.match(p.name))
         entries, streams, first_attrs = [], {}, {}
         for path in files:
             file = f"{EPISODES}/{path.name}"
@@ -284,20 +326,33 @@ class Dataset:
                     if difference:
                         raise DatasetError(f"{path}: streams differ from {files[0].name}: {difference}")
                 entries.append(_entry_for(episode, file, splits.get(file, "train")))
+        fallback_task, fallback_rate = _task_and_rate(root / MANIFEST) if manifest_kind == FILE else (None, None)
+        task = task or first_attrs.get("task") or fallback_task
+        rate_hz = rate_hz or first_attrs.get("rate_hz") or fallback_rate
+        if task is None or rate_hz is None:
+            raise DatasetError(f"{root}: no episodes and no readable manifest to take the task and rate from")
         manifest = {k: v for k, v in old.items() if k not in ("episodes", "streams")}
-        manifest.update({
-            "dpl_dataset": MANIFEST_VERSION,
-            "task": task or first_attrs.get("task") or old.get("task", ""),
-            "rate_hz": float(rate_hz or first_attrs.get("rate_hz") or old.get("rate_hz", 0.0)),
-            "streams": streams,
-            "episodes": entries,
-        })
-        (root / LOCK).touch()
+        manifest.update({"dpl_dataset": MANIFEST_VERSION, "task": task, "rate_hz": float(rate_hz),
+                         "streams": streams, "episodes": entries})
         dataset = cls.__new__(cls)
-        dataset.root, dataset.manifest = root, manifest
+        dataset.root, dataset.manifest, dataset.lock_timeout_s = root, manifest, LOCK_TIMEOUT_S
         with dataset.lock():
             write_json_atomic(root / MANIFEST, manifest)
         return dataset
+
+
+def _task_and_rate(path: Path) -> tuple[str | None, float | None]:
+    """The task and rate of a manifest that may fail the schema elsewhere: each None where unsound."""
+    try:
+        raw = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return None, None
+    if not isinstance(raw, dict):
+        return None, None
+    task = raw.get("task") if isinstance(raw.get("task"), str) else None
+    rate = raw.get("rate_hz")
+    rate = float(rate) if positive_number(rate) is None else None
+    return task, rate
 
 
 def open_dataset(root: str | os.PathLike[str]) -> Dataset:

@@ -1,8 +1,10 @@
 """Reading episode files: checked on open, lazy for images.
 
 Opening checks the structure (format, attributes, stream names, dtypes, equal
-lengths) without reading the data; numeric streams are checked for NaN/Inf
-when loaded; images stay on disk until asked for, frame by frame or whole.
+lengths), that the file can hold what its streams declare, and the contract
+every reader shares (at least one frame, `time` strictly increasing; `time` is
+read once, on open); other numeric streams are checked for NaN/Inf when
+loaded; images stay on disk until asked for, frame by frame or whole.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import h5py
 import numpy as np
 
 from dpl_data.errors import EpisodeFileError, SchemaError
+from dpl_data.input_paths import require_file
 from dpl_data.schema import (
     ATTRIBUTE_TYPES,
     FORMAT_VERSION,
@@ -83,7 +86,11 @@ class Episode:
             raise EpisodeFileError(f"{self.path}: not a dpl episode (dpl_format {found}, expected {FORMAT_VERSION})")
         self._attrs: dict[str, Any] | None = None
         self.streams = self._read_streams()
-        self.length = int(file["time"].shape[0])
+        self.length = int(self.streams["time"].dataset.shape[0])
+        file_size = os.fstat(file.id.get_vfd_handle()).st_size
+        for name, info in self.streams.items():
+            check_stored_extent(self.path, name, info.dataset, file_size)
+        self._time = self._checked_time()
 
     @property
     def attrs(self) -> dict[str, Any]:
@@ -124,6 +131,25 @@ class Episode:
             streams[name] = StreamInfo(name, dataset)
         return streams
 
+    def _checked_time(self) -> np.ndarray:
+        """The episode contract every reader relies on: at least one frame, time finite and strictly increasing."""
+        if self.length == 0:
+            raise EpisodeFileError(f"{self.path}: no frames (an episode holds at least one)")
+        time = self._read("time")
+        steps = np.diff(time)
+        if not np.isfinite(time).all():
+            raise EpisodeFileError(f"{self.path}: time holds NaN or Inf")
+        if not (steps > 0).all():
+            k = int(np.argmin(steps > 0)) + 1
+            raise EpisodeFileError(f"{self.path}: time must increase: frame {k} at {time[k]} s after {time[k - 1]} s")
+        return time
+
+    def _read(self, name: str) -> np.ndarray:
+        try:
+            return self.streams[name].dataset[()]
+        except OSError as exc:
+            raise EpisodeFileError(f"{self.path}: {name}: unreadable ({exc})") from exc
+
     # --- access -------------------------------------------------------------------
 
     @property
@@ -141,10 +167,9 @@ class Episode:
         """A whole stream, loaded and checked (images too: prefer `frames()` for those)."""
         if name not in self.streams:
             raise EpisodeFileError(f"{self.path}: no stream {name!r}; streams: {', '.join(sorted(self.streams))}")
-        try:
-            array = self.streams[name].dataset[()]
-        except OSError as exc:
-            raise EpisodeFileError(f"{self.path}: {name}: unreadable ({exc})") from exc
+        if name == "time":
+            return self._time.copy()  # read and checked on open
+        array = self._read(name)
         try:
             validate_stream(name, array, self.length)
         except SchemaError as exc:
@@ -181,13 +206,37 @@ class Episode:
         self.close()
 
 
+# Deflate's largest possible ratio is about 1032:1 (LZF's is lower): no filtered dataset in a file of
+# N bytes can hold more than this many times N bytes of data.
+MAX_COMPRESSION_RATIO = 1100
+
+
+def frames_the_file_holds(dataset: h5py.Dataset, file_size: int) -> int:
+    """The most frames of `dataset` that a file of `file_size` bytes can hold (its real extent, not its claim)."""
+    frame_bytes = max(int(np.prod(dataset.shape[1:], dtype=np.int64)) * dataset.dtype.itemsize, 1)
+    if dataset.shape[0] * frame_bytes <= file_size:
+        return int(dataset.shape[0])  # the common case, decided without reading the filter list
+    filtered = dataset.id.get_create_plist().get_nfilters() > 0
+    return int(file_size * (MAX_COMPRESSION_RATIO if filtered else 1) // frame_bytes)
+
+
+def check_stored_extent(path: Path, name: str, dataset: h5py.Dataset, file_size: int) -> None:
+    """Refuse a dataset whose declared size the file cannot hold, before anything allocates it.
+
+    A forged or damaged file can declare 2**31 frames in a few KB (chunks never
+    written read back as the fill value): reading it would allocate the whole
+    declared size. Uncompressed data cannot exceed the file's size; compressed
+    data cannot exceed it by more than MAX_COMPRESSION_RATIO.
+    """
+    holds = frames_the_file_holds(dataset, file_size)
+    if dataset.shape[0] > holds:
+        raise EpisodeFileError(f"{path}: {name} declares {dataset.shape[0]} frames, more than the "
+                               f"{file_size}-byte file holds (at most {holds})")
+
+
 def read_episode(path: str | os.PathLike[str], *, partial: bool = False) -> Episode:
     """Open an episode file; `partial=True` opens a `.partial` left by a killed writer (SWMR read)."""
-    path = Path(path)
-    if not path.exists():
-        raise EpisodeFileError(f"{path}: no such file")
-    if path.is_dir():
-        raise EpisodeFileError(f"{path}: is a directory, expected an episode file")
+    path = require_file(path, "an episode file", EpisodeFileError)
     try:
         if partial:
             file = h5py.File(path, "r", libver="latest", swmr=True)

@@ -10,6 +10,7 @@ from typing import Any
 from dpl_data.dataset import MANIFEST, open_dataset
 from dpl_data.episode_reader import read_episode
 from dpl_data.errors import DplError
+from dpl_data.input_paths import DIRECTORY, MISSING, path_kind
 
 
 def _dir_size(root: Path) -> int:
@@ -19,9 +20,10 @@ def _dir_size(root: Path) -> int:
 def describe(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Summary of a dataset directory or an episode file."""
     path = Path(path)
-    if not path.exists():
+    kind = path_kind(path)
+    if kind == MISSING:
         raise DplError(f"{path}: no such file or directory")
-    if path.is_dir():
+    if kind == DIRECTORY:
         return describe_dataset(path)
     return describe_episode(path)
 
@@ -45,7 +47,7 @@ def describe_episode(path: Path) -> dict[str, Any]:
 
 
 def describe_dataset(root: Path) -> dict[str, Any]:
-    if not (root / MANIFEST).is_file():
+    if path_kind(root / MANIFEST) == MISSING:
         raise DplError(f"{root}: not a dataset (no {MANIFEST}) and not an episode file")
     dataset = open_dataset(root)
     entries = dataset.episodes

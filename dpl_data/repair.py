@@ -10,7 +10,6 @@ The salvaged frames become a new finished episode with `success=False` and
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,10 +18,10 @@ import h5py
 import numpy as np
 
 from dpl_data.dataset import EPISODES, Dataset, episode_filename, next_episode_index
-from dpl_data.episode_reader import decode_attribute
+from dpl_data.episode_reader import decode_attribute, frames_the_file_holds
 from dpl_data.episode_writer import PARTIAL_SUFFIX, EpisodeWriter, final_path
 from dpl_data.errors import DatasetError
-from dpl_data.hdf5_superblock import clear_write_flags
+from dpl_data.input_paths import DIRECTORY, path_kind, require_directory
 from dpl_data.schema import ATTRIBUTE_TYPES, is_image
 
 SALVAGE_SUFFIX = ".salvage"
@@ -38,21 +37,16 @@ class RepairReport:
 
 
 def _open_partial(path: Path) -> h5py.File | None:
-    """Open a killed writer's file: as SWMR, as a closed file, or after clearing its write flags.
+    """Open a killed writer's file: as SWMR (killed while writing), else as a closed file; None if neither.
 
-    The last case is a writer killed outside SWMR mode (before its first block,
-    or inside finish() while it set the final attributes).
+    A writer turns SWMR on before its first frame, so the only dpl partial that
+    opens neither way is one killed before any frame: nothing to salvage.
     """
     for kwargs in ({"swmr": True, "libver": "latest"}, {}):
         try:
             return h5py.File(path, "r", **kwargs)
         except OSError:
             continue
-    if clear_write_flags(path):
-        try:
-            return h5py.File(path, "r")
-        except OSError:
-            return None
     return None
 
 
@@ -61,7 +55,10 @@ def _consistent_prefix(file: h5py.File) -> tuple[int, dict[str, h5py.Dataset]]:
     file.visititems(lambda name, item: datasets.__setitem__(name, item) if isinstance(item, h5py.Dataset) else None)
     if "time" not in datasets:
         return 0, datasets
-    length = min(d.shape[0] for d in datasets.values())
+    # What the file really holds bounds what is read: a kill mid-block leaves a stream resized but unwritten,
+    # and a forged file may declare 2**31 frames; its flushed frames always lie within the file.
+    file_size = os.fstat(file.id.get_vfd_handle()).st_size
+    length = min(min(d.shape[0], frames_the_file_holds(d, file_size)) for d in datasets.values())
     time = datasets["time"][:length]
     increasing = np.flatnonzero(np.diff(time) <= 0)
     if increasing.size:
@@ -107,10 +104,14 @@ def salvage_partial(partial: Path, target: Path) -> int:
 
 def repair_dataset(root: str | os.PathLike[str], drop_partial: bool = False) -> RepairReport:
     """Salvage (or with `drop_partial`, delete) every partial episode, then rebuild `dataset.json`."""
-    root = Path(root)
+    root = require_directory(root, "a dataset directory", DatasetError)
     episodes_dir = root / EPISODES
-    if not episodes_dir.is_dir():
+    if path_kind(episodes_dir) != DIRECTORY:
         raise DatasetError(f"{root}: no {EPISODES}/ directory; not a dataset")
+    Dataset.check_rebuildable(root)  # refuse before salvaging anything, so a refusal writes nothing
+    for folder in (root, episodes_dir):
+        if not os.access(folder, os.W_OK):
+            raise DatasetError(f"{folder}: not writable (permission denied); repair writes episodes and the manifest")
     report = RepairReport()
     # A partial being salvaged is renamed to .salvage first: the salvaged episode's own writer
     # needs the .partial name, and a repair killed half-way is picked up by the next one.
@@ -140,15 +141,7 @@ def repair_dataset(root: str | os.PathLike[str], drop_partial: bool = False) -> 
             report.salvaged.append((label, str(target.relative_to(root)), frames))
         else:
             report.dropped.append((label, "no complete frames to salvage"))
-    old_manifest = root / "dataset.json"
-    task = rate = None
-    if old_manifest.is_file():
-        try:
-            old = json.loads(old_manifest.read_text())
-            task, rate = old.get("task"), old.get("rate_hz")
-        except (OSError, ValueError):
-            pass
-    dataset = Dataset.rebuild(root, task=task, rate_hz=rate)
+    dataset = Dataset.rebuild(root)
     report.episodes = len(dataset.manifest["episodes"])
     return report
 

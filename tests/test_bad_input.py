@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
+import os
 import shutil
+import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import cv2
 import h5py
 import numpy as np
+import pytest
 
 from dpl_data.cli import main
 from dpl_data.dataset import Dataset
@@ -146,3 +154,249 @@ def test_the_installed_command_prints_one_line_and_exits_2(tmp_path):
     result = subprocess.run([dpl, "info", str(tmp_path / "missing.h5")], capture_output=True, text=True)
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0 and "missing.h5" in result.stderr
+
+
+# --- the classes of issue 11: each checked at one place, each with several cases ---------------------------
+
+
+def snapshot(root: Path) -> dict[str, str]:
+    """Every path below `root` with its kind and content hash (links not followed): nothing written, nothing
+    changed, means an equal snapshot."""
+    out: dict[str, str] = {}
+    for path in sorted(root.rglob("*")):
+        rel = str(path.relative_to(root))
+        if path.is_symlink():
+            out[rel] = "link -> " + os.readlink(path)
+        elif path.is_dir():
+            out[rel] = "dir"
+        elif path.is_file():
+            out[rel] = hashlib.sha256(path.read_bytes()).hexdigest()
+        else:
+            out[rel] = "special"
+    return out
+
+
+def assert_refused_in(tmp_path: Path, capsys, args, match: str = "") -> str:
+    """assert_refused, and nothing below tmp_path (inputs and would-be outputs alike) written or changed."""
+    before = snapshot(tmp_path)
+    line = assert_refused(capsys, args, [], match=match)
+    assert snapshot(tmp_path) == before
+    return line
+
+
+def edit_manifest(root: Path, change) -> None:
+    path = root / "dataset.json"
+    manifest = json.loads(path.read_text())
+    change(manifest)
+    path.write_text(json.dumps(manifest))
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda m: m["episodes"][0].update(length="thirty"), "length"),
+    (lambda m: m["episodes"][1].update(length=-3), "length"),
+    (lambda m: m["episodes"][0].update(speed="fast"), "speed"),
+    (lambda m: m.update(rate_hz="ten"), "rate_hz"),
+    (lambda m: m.update(rate_hz=float("nan")), "rate_hz"),
+    (lambda m: m.pop("task"), "task"),
+    (lambda m: m.update(streams=["obs/joints"]), "streams"),
+    (lambda m: m["streams"]["obs/joints"].update(shape="8"), "shape"),
+    (lambda m: m["episodes"][2].update(success="yes"), "success"),
+    (lambda m: m["episodes"][0].update(split=3), "split"),
+    (lambda m: m["episodes"].append("episodes/episode_000009.h5"), "episodes[3]"),
+    (lambda m: m["episodes"][0].update(file="episodes/../../elsewhere.h5"), "leaves the dataset"),
+], ids=["length-text", "length-negative", "speed-text", "rate-text", "rate-nan", "task-absent", "streams-list",
+        "shape-text", "success-text", "split-number", "entry-not-object", "path-escapes"])
+def test_a_manifest_field_of_the_wrong_type_is_refused_before_anything_is_printed(
+        tmp_path, capsys, synthetic_dataset, change, match):
+    edit_manifest(synthetic_dataset.root, change)
+    root = synthetic_dataset.root
+    assert_refused_in(tmp_path, capsys, ["info", root], match=match)
+    assert_refused_in(tmp_path, capsys, ["convert", root, "--to", "mcap", "--out", tmp_path / "out"], match=match)
+
+
+def test_deeply_nested_json_in_a_manifest_is_refused(tmp_path, capsys, synthetic_dataset):
+    manifest = synthetic_dataset.root / "dataset.json"
+    manifest.write_text('{"dpl_dataset": 1, "task": "towel", "stereo": ' + "[" * 100_000 + "]" * 100_000 + "}")
+    assert_refused_in(tmp_path, capsys, ["info", synthetic_dataset.root], match="manifest")
+
+
+def test_a_manifest_that_is_a_directory_is_refused(tmp_path, capsys, synthetic_dataset):
+    manifest = synthetic_dataset.root / "dataset.json"
+    manifest.unlink()
+    manifest.mkdir()
+    for args in (["info", synthetic_dataset.root], ["repair", synthetic_dataset.root],
+                 ["convert", synthetic_dataset.root, "--to", "mcap", "--out", tmp_path / "out"]):
+        assert_refused_in(tmp_path, capsys, args, match="dataset.json")
+
+
+def huge_episode(path: Path, frames: int = 2**31) -> Path:
+    """An episode that declares `frames` frames (chunked, never written: the file stays a few KB)."""
+    with h5py.File(path, "w") as f:
+        f.attrs.update({"dpl_format": 1, "task": "towel", "rate_hz": 10.0, "created": "2026-01-01T00:00:00"})
+        f.create_dataset("time", shape=(frames,), dtype=np.float64, chunks=(1024,))
+        f.create_dataset("obs/joints", shape=(frames, 8), dtype=np.float32, chunks=(1024, 8))
+        f.create_dataset("obs/images/left", shape=(frames, 64, 64, 3), dtype=np.uint8, chunks=(16, 64, 64, 3))
+    return path
+
+
+def test_an_episode_declaring_more_frames_than_its_file_holds_is_refused_without_allocating(tmp_path, capsys):
+    bad = huge_episode(tmp_path / "huge.h5")
+    assert bad.stat().st_size < 100_000
+    for args in (["info", bad], ["view", bad, "--out", tmp_path / "x.png"],
+                 ["convert", bad, "--to", "mcap", "--out", tmp_path / "m"],
+                 ["convert", bad, "--to", "robomimic", "--out", tmp_path / "r.hdf5"]):
+        assert_refused_in(tmp_path, capsys, args, match="holds")
+
+
+def test_a_huge_partial_is_dropped_by_repair_without_allocating(tmp_path, capsys, synthetic_dataset):
+    huge_episode(synthetic_dataset.root / "episodes" / ".episode_000003.h5.partial")
+    code, err = run_cli(capsys, ["repair", synthetic_dataset.root])
+    assert code == 0, err
+    assert not list((synthetic_dataset.root / "episodes").glob(".*"))
+    assert len(Dataset(synthetic_dataset.root).episodes) == 3
+
+
+@pytest.mark.parametrize("time, match", [
+    (np.zeros(0), "no frames"),
+    (np.array([0.0, 0.1, 0.1, 0.3]), "time must increase"),
+    (np.array([0.0, 0.2, 0.1, 0.3]), "time must increase"),
+], ids=["zero-frames", "time-repeats", "time-decreases"])
+def test_every_reader_holds_the_episode_contract(tmp_path, capsys, time, match):
+    streams = {"time": time, "obs/joints": np.zeros((len(time), 3), np.float32),
+               "action/joints": np.zeros((len(time), 3), np.float32)}
+    bad = raw_episode(tmp_path / "bad.h5", streams)
+    for args in (["info", bad], ["view", bad, "--out", tmp_path / "x.png"],
+                 ["convert", bad, "--to", "mcap", "--out", tmp_path / "m"],
+                 ["convert", bad, "--to", "robomimic", "--out", tmp_path / "r.hdf5"],
+                 ["convert", bad, "--to", "hdf5", "--out", tmp_path / "h"]):
+        assert_refused_in(tmp_path, capsys, args, match=match)
+
+
+def run_installed(args: list, timeout: float = 60) -> subprocess.CompletedProcess:
+    dpl = shutil.which("dpl", path=str(Path(sys.executable).parent))
+    assert dpl is not None
+    return subprocess.run([dpl, *map(str, args)], capture_output=True, text=True, timeout=timeout)
+
+
+def test_a_fifo_is_refused_instead_of_read(tmp_path, synthetic_dataset):
+    """A FIFO blocks whoever opens it: each command refuses it by its kind, within the timeout."""
+    fifo_h5, fifo_mcap, fifo_dir = tmp_path / "pipe.h5", tmp_path / "pipe.mcap", tmp_path / "fifo_ds"
+    os.mkfifo(fifo_h5)
+    os.mkfifo(fifo_mcap)
+    shutil.copytree(synthetic_dataset.root, fifo_dir)
+    (fifo_dir / "dataset.json").unlink()
+    os.mkfifo(fifo_dir / "dataset.json")
+    in_episodes = synthetic_dataset.root / "episodes" / "episode_000001.h5"
+    in_episodes.unlink()
+    os.mkfifo(in_episodes)
+    before = snapshot(tmp_path)
+    for args in (["info", fifo_h5], ["view", fifo_h5, "--out", tmp_path / "x.png"],
+                 ["convert", fifo_h5, "--to", "mcap", "--out", tmp_path / "m"],
+                 ["convert", fifo_mcap, "--to", "hdf5", "--out", tmp_path / "h"],
+                 ["info", fifo_dir], ["repair", fifo_dir],
+                 ["convert", synthetic_dataset.root, "--to", "mcap", "--out", tmp_path / "m"],
+                 ["repair", synthetic_dataset.root]):
+        result = run_installed(args, timeout=30)
+        assert result.returncode == 2, (args, result.stderr)
+        assert result.stderr.count("\n") == 1 and "not a regular file" in result.stderr, (args, result.stderr)
+        assert snapshot(tmp_path) == before
+
+
+def jpeg_claiming(height: int, width: int) -> bytes:
+    """A real 8x8 JPEG whose frame header (SOF0) claims height x width pixels."""
+    ok, buffer = cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))
+    data = bytearray(buffer.tobytes())
+    sof = data.index(b"\xff\xc0")
+    data[sof + 5:sof + 9] = struct.pack(">HH", height, width)
+    return bytes(data)
+
+
+def test_a_jpeg_bomb_in_an_mcap_is_refused_from_its_header(tmp_path, capsys, synthetic_dataset, monkeypatch):
+    from dpl_data import mcap_export
+
+    monkeypatch.setattr(mcap_export, "_encode_image", lambda rgb, q: (jpeg_claiming(30000, 30000), "jpeg"))
+    code, err = run_cli(capsys, ["convert", synthetic_dataset.root, "--to", "mcap", "--out", tmp_path / "mcap",
+                                 "--jpeg-quality", "90"])
+    assert code == 0, err
+    bomb = sorted((tmp_path / "mcap").glob("*.mcap"))[0]
+    started = time.perf_counter()
+    assert_refused_in(tmp_path, capsys, ["convert", bomb, "--to", "hdf5", "--out", tmp_path / "back"],
+                      match="30000x30000")
+    assert time.perf_counter() - started < 5.0  # decoding it took 16 s and 5 GiB
+
+
+def test_the_jpeg_header_reader_finds_the_size_of_real_jpegs():
+    from dpl_data.mcap_import import jpeg_size
+
+    for shape in ((40, 65, 3), (1, 1, 3), (480, 640, 3)):
+        for flags in ([cv2.IMWRITE_JPEG_QUALITY, 90], [cv2.IMWRITE_JPEG_PROGRESSIVE, 1]):
+            ok, buffer = cv2.imencode(".jpg", np.zeros(shape, np.uint8), flags)
+            assert jpeg_size(buffer.tobytes()) == shape[:2]
+    assert jpeg_size(jpeg_claiming(30000, 123)) == (30000, 123)
+    assert jpeg_size(b"\xff\xd8\xff") is None and jpeg_size(b"not a jpeg") is None
+
+
+def test_an_output_inside_its_input_is_refused(tmp_path, capsys, synthetic_dataset):
+    root = synthetic_dataset.root
+    for args in (["convert", root, "--to", "mcap", "--out", root / "mcap"],
+                 ["convert", root, "--to", "hdf5", "--out", root / "episodes" / "copy"],
+                 ["convert", root, "--to", "robomimic", "--out", root / "rm.hdf5"]):
+        assert_refused_in(tmp_path, capsys, args, match="inside")
+
+
+def test_repair_refuses_an_episode_that_links_outside_the_dataset(tmp_path, capsys, synthetic_dataset):
+    outside = tmp_path / "outside.h5"
+    shutil.copy(synthetic_dataset.root / "episodes" / "episode_000000.h5", outside)
+    (synthetic_dataset.root / "episodes" / "episode_000007.h5").symlink_to(outside)
+    assert_refused_in(tmp_path, capsys, ["repair", synthetic_dataset.root], match="outside the dataset")
+
+
+def test_an_output_that_is_a_dangling_symlink_is_refused(tmp_path, capsys, synthetic_dataset):
+    for name in ("mcap", "rm.hdf5", "sheet.png"):
+        (tmp_path / name).symlink_to(tmp_path / "nowhere" / name)
+    episode = synthetic_dataset.root / "episodes" / "episode_000000.h5"
+    for args in (["convert", synthetic_dataset.root, "--to", "mcap", "--out", tmp_path / "mcap"],
+                 ["convert", synthetic_dataset.root, "--to", "robomimic", "--out", tmp_path / "rm.hdf5"],
+                 ["view", episode, "--out", tmp_path / "sheet.png"]):
+        assert_refused_in(tmp_path, capsys, args, match="symlink")
+
+
+@contextlib.contextmanager
+def read_only(root: Path):
+    """`root` and its subdirectories unwritable: by mode for a normal user; for root (whom modes do not stop)
+    by the immutable flag, or the test is skipped where chattr is not allowed (no CAP_LINUX_IMMUTABLE)."""
+    folders = [root, *(p for p in root.rglob("*") if p.is_dir())]
+    if os.geteuid() != 0:
+        for folder in folders:
+            folder.chmod(0o555)
+        try:
+            yield
+        finally:
+            for folder in folders:
+                folder.chmod(0o755)
+        return
+    done = []
+    try:
+        for folder in folders:
+            if subprocess.run(["chattr", "+i", str(folder)], capture_output=True).returncode != 0:
+                pytest.skip("running as root where chattr +i is not allowed: cannot make a directory read-only")
+            done.append(folder)
+        yield
+    finally:
+        for folder in done:
+            subprocess.run(["chattr", "-i", str(folder)], check=True)
+
+
+def test_a_dataset_without_write_permission_is_refused(tmp_path, capsys, synthetic_dataset):
+    """Read-only for everyone, root included: an immutable directory where chattr works, else a non-root user."""
+    root = synthetic_dataset.root
+    (root / "episodes" / ".episode_000003.h5.partial").write_bytes(b"")
+    with read_only(root):
+        assert_refused_in(tmp_path, capsys, ["repair", root], match="not writable")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    with read_only(locked):
+        for args in (["convert", root, "--to", "mcap", "--out", locked / "m"],
+                     ["convert", root, "--to", "hdf5", "--out", locked / "h"],
+                     ["convert", root, "--to", "robomimic", "--out", locked / "r.hdf5"]):
+            assert_refused_in(tmp_path, capsys, args, match="locked")

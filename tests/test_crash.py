@@ -102,24 +102,17 @@ def test_sigkill_at_a_random_frame_loses_no_finished_episode(tmp_path, trial):
         assert flushed == 0 or f"episodes/episode_{current:06d}.h5" in finished
 
 
-def test_a_file_killed_outside_swmr_mode_opens_after_its_write_flags_are_cleared(tmp_path):
-    from dpl_data.hdf5_superblock import clear_write_flags, lookup3
-
-    path = tmp_path / "killed.h5"
-    code = textwrap.dedent(f"""
-        import os, signal, h5py, numpy as np
-        f = h5py.File({str(path)!r}, "w", libver="latest")
-        f.create_dataset("time", data=np.arange(5.0))
-        f.flush()
+def test_a_writer_killed_before_its_first_frame_leaves_a_partial_that_repair_drops(tmp_path):
+    """The one moment a writer is not in SWMR mode: the file holds no frame, so dropping it loses nothing."""
+    dataset = Dataset.create(tmp_path / "ds", "towel", 10.0)
+    code = textwrap.dedent("""
+        import os, signal, sys
+        from dpl_data.dataset import Dataset
+        writer = Dataset(sys.argv[1]).new_episode({"seed": 0})
         os.kill(os.getpid(), signal.SIGKILL)
     """)
-    subprocess.run([sys.executable, "-c", code])
-    with pytest.raises(OSError, match="already open for write"):
-        import h5py
-
-        h5py.File(path, "r")
-    assert clear_write_flags(path)
-    with h5py.File(path, "r") as f:
-        np.testing.assert_array_equal(f["time"][:], np.arange(5.0))
-    head = path.read_bytes()[:48]
-    assert lookup3(head[:44]) == int.from_bytes(head[44:48], "little")  # HDF5 accepts our checksum too
+    subprocess.run([sys.executable, "-c", code, str(dataset.root)])
+    assert len(Dataset(dataset.root).partials()) == 1
+    report = repair_dataset(dataset.root)
+    assert report.salvaged == [] and [why for _, why in report.dropped] == ["no complete frames to salvage"]
+    assert not Dataset(dataset.root).partials() and Dataset(dataset.root).episodes == []

@@ -33,11 +33,18 @@ def test_rebuild_reproduces_the_manifest_and_keeps_added_keys(synthetic_dataset)
     assert Dataset.rebuild(synthetic_dataset.root).manifest["stereo"] == {"overlap_columns": 41}
 
 
-def test_a_second_writer_is_refused_while_the_lock_is_held(synthetic_dataset):
+def test_a_second_writer_waits_for_the_lock_and_gives_up_after_its_timeout(synthetic_dataset):
+    import time
+
     other = Dataset(synthetic_dataset.root)
+    other.lock_timeout_s = 0.3
     with synthetic_dataset.lock():
-        with pytest.raises(DatasetError, match="another process"):
+        started = time.monotonic()
+        with pytest.raises(DatasetError, match="another process has held .lock for over 0.3 s"):
             other.update(normalization={})
+        assert 0.3 <= time.monotonic() - started < 2.0
+    other.update(normalization={"ok": 1})  # free again: it goes through
+    assert Dataset(synthetic_dataset.root).manifest["normalization"] == {"ok": 1}
     other.update(normalization={"obs/joints": [0, 1]})
     assert Dataset(synthetic_dataset.root).manifest["normalization"] == {"obs/joints": [0, 1]}
 
