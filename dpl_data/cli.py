@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import warnings
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Annotated, Any
@@ -147,9 +148,15 @@ def _unloaded() -> None:  # only reached if a plug-in was not attached by name
     raise DplError("plug-in command not loaded")
 
 
+def _one_line_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                     file: Any = None, line: str | None = None) -> None:
+    print(f"dpl: warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry: run the app, turning DplError and usage errors into one line and exit code 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    warnings.showwarning = _one_line_warning  # a warning is one line too, not Python's two
     try:
         _attach_plugins(argv)
         command = typer.main.get_command(app)

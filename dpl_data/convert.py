@@ -164,7 +164,8 @@ def _copy_episodes(source: _Source, root: Path, progress: Progress | None) -> li
                 name = episode_filename(dataset.next_index())
             target = root / EPISODES / name
             writer = EpisodeWriter(target, episode.attrs, names=names, camera_info=cameras,
-                                   on_finish=lambda p, s=split: dataset.add_episode(p, split=s or "train"))
+                                   on_finish=lambda p, s=split: dataset.add_episode(p, split=s or "train"),
+                                   check_before_commit=dataset.check_fits)
             try:
                 try:
                     writer.copy_from({name: info.dataset for name, info in episode.streams.items()},

@@ -215,7 +215,18 @@ class Dataset:
         attrs = {"task": self.task, "rate_hz": self.rate_hz, **attrs}
         with self.lock():  # picking the number and creating its .partial is one step for two recorders
             path = self.root / EPISODES / episode_filename(self.next_index())
-            return EpisodeWriter(path, attrs, on_finish=self.add_episode, **writer_options)
+            return EpisodeWriter(path, attrs, on_finish=self.add_episode, check_before_commit=self.check_fits,
+                                 **writer_options)
+
+    def check_fits(self, path: str | os.PathLike[str]) -> None:
+        """Refuse an episode file whose task, rate or streams differ from the dataset's (DatasetError).
+
+        Writers call it before their rename, so a mismatch is refused while the
+        episode is still a `.partial`; add_episode checks again under the lock.
+        """
+        self.manifest = self._load_manifest(self.root / MANIFEST)
+        with read_episode(path) as episode:
+            self._check_matches(episode)
 
     def add_episode(self, path: str | os.PathLike[str], split: str = "train") -> dict[str, Any]:
         """Enter a finished episode file into the manifest (it must lie in `episodes/`)."""

@@ -10,8 +10,9 @@ Frames are buffered and written in blocks (h5py costs ~0.3 ms per resize+write,
 so one frame at a time reaches only a few percent of `np.save`); a block is
 written when it holds `block_frames` frames (by default as many as fit in
 4 MiB, 16 to 256) or when `flush_interval_s` has passed since the last flush,
-whichever comes first. The interval is checked when a frame arrives (a
-recorder appends at its fixed rate); call `flush()` to force one.
+whichever comes first. The interval is checked when a frame arrives; a
+recorder that pauses calls `flush_if_due()` from its idle loop, and `flush()`
+forces one.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import datetime as _dt
 import json
 import os
 import time as _time
+import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -27,7 +29,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from dpl_data.errors import EpisodeFileError, SchemaError
+from dpl_data.errors import DplError, DplWarning, EpisodeFileError, SchemaError
 from dpl_data.schema import coerce_frame, is_image, normalize_attributes, spec_for, stream_difference
 from dpl_data.storage_layout import layout_for
 
@@ -75,6 +77,12 @@ class EpisodeWriter:
     names: per-stream dimension labels, e.g. {"obs/joints": ["shoulder", ...]}.
     camera_info: per-camera attributes, e.g. {"left": {"fovy": 45, "pos": [...], "quat": [...]}}.
     on_finish: called with the final path after the rename (the dataset adds it to its manifest).
+        If it fails (DplError or OSError: the lock not free within its timeout, a bad manifest),
+        finish() still returns the committed path; it warns (DplWarning) and keeps the reason in
+        `manifest_error`, and `dpl repair` enters the episode later.
+    check_before_commit: called with the closed, fsynced `.partial` before the rename; if it
+        raises, finish() raises and the partial stays (discard() drops it): how a dataset refuses
+        an episode that does not match it before the episode is committed.
 
     The streams are fixed by the first frame; every later frame must carry the same ones.
     Leaving a `with` block by an exception keeps the flushed `.partial` for `dpl repair`.
@@ -90,6 +98,7 @@ class EpisodeWriter:
         block_frames: int | None = None,
         flush_interval_s: float = 1.0,
         on_finish: Callable[[Path], None] | None = None,
+        check_before_commit: Callable[[Path], None] | None = None,
     ) -> None:
         self.path = Path(path)
         self.partial = partial_path(self.path)
@@ -105,6 +114,8 @@ class EpisodeWriter:
         self.block_frames = int(block_frames) if block_frames is not None else 0  # 0: sized by the first frame
         self.flush_interval_s = float(flush_interval_s)
         self._on_finish = on_finish
+        self._check_before_commit = check_before_commit
+        self.manifest_error: str | None = None  # why on_finish failed for a finished episode, if it did
         if self.path.exists():
             raise EpisodeFileError(f"{self.path}: already exists; finished episodes are never rewritten")
         if not self.path.parent.is_dir():
@@ -278,6 +289,20 @@ class EpisodeWriter:
     def _flush_due(self) -> bool:
         return _time.monotonic() - self._last_flush >= self.flush_interval_s
 
+    def flush_if_due(self) -> bool:
+        """Flush the buffered frames if `flush_interval_s` has passed since the last flush; True if it did.
+
+        append() checks the interval only when a frame arrives; a recorder that
+        stops appending (paused, waiting for the operator) calls this from its
+        idle loop so that its frames still reach the disk within the interval.
+        Cheap when nothing is due (one clock read). Call it from the thread that
+        appends: h5py is not safe for one file across threads, hence no timer.
+        """
+        if self._file is None or not self._buffered or not self._flush_due():
+            return False
+        self.flush()
+        return True
+
     def flush(self) -> None:
         """Write the buffered frames as one block and flush the file (readers see them)."""
         self._write_buffered()
@@ -343,14 +368,22 @@ class EpisodeWriter:
         self._file.close()
         self._file = None
         fsync_path(self.partial)
+        if self._check_before_commit is not None:
+            self._check_before_commit(self.partial)
         try:
             os.link(self.partial, self.path)  # fails rather than overwrite a finished episode
         except FileExistsError as exc:
             raise EpisodeFileError(f"{self.path}: appeared while writing; partial kept at {self.partial}") from exc
         os.unlink(self.partial)
         fsync_path(self.path.parent)
+        # The episode is committed from here on: a failure to record it elsewhere must not report it lost.
         if self._on_finish is not None:
-            self._on_finish(self.path)
+            try:
+                self._on_finish(self.path)
+            except (DplError, OSError) as exc:
+                self.manifest_error = str(exc)
+                warnings.warn(f"{self.path}: finished, but not entered into the manifest ({exc}); "
+                              f"run dpl repair on its dataset to add it", DplWarning, stacklevel=2)
         return self.path
 
     def discard(self) -> None:

@@ -25,3 +25,7 @@ class ConversionError(DplError):
 
 class SceneError(DplError):
     """A scene was asked for an unknown name, position, camera or perturbation."""
+
+
+class DplWarning(UserWarning):
+    """Something went wrong that loses nothing, e.g. a finished episode not yet in the manifest (run dpl repair)."""

@@ -331,7 +331,8 @@ def import_mcap_episode(
     final = dataset.root / EPISODES / episode_filename(_index_for(path, dataset, index))
     skipped: dict[str, int] = {}
     writer = EpisodeWriter(final, attrs, names=names, camera_info=cameras,
-                           on_finish=lambda p: dataset.add_episode(p, split=info.split))
+                           on_finish=lambda p: dataset.add_episode(p, split=info.split),
+                           check_before_commit=dataset.check_fits)
     try:
         assembler = _FrameAssembler(path, info.streams, writer.append)
         decoders = {"protobuf": ProtobufDecoderFactory(), "json": JsonDecoderFactory()}

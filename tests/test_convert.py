@@ -148,3 +148,19 @@ def test_mcap_to_mcap_is_refused(tmp_path: Path) -> None:
     convert(tmp_path / "ds", "mcap", tmp_path / "mcap")
     with pytest.raises(ConversionError, match="MCAP already"):
         convert(tmp_path / "mcap", "mcap", tmp_path / "again")
+
+
+@pytest.mark.parametrize("umask", [0o002, 0o022])
+def test_output_directories_follow_the_umask(tmp_path: Path, umask: int) -> None:
+    import os
+    import stat
+
+    make_dataset(tmp_path / "ds", episodes=1)
+    old = os.umask(umask)
+    try:
+        convert(tmp_path / "ds", "mcap", tmp_path / "mcap")
+        convert(tmp_path / "mcap", "hdf5", tmp_path / "back")
+    finally:
+        os.umask(old)
+    for folder in (tmp_path / "mcap", tmp_path / "back", tmp_path / "back" / "episodes"):
+        assert stat.S_IMODE(folder.stat().st_mode) == 0o777 & ~umask, folder

@@ -159,3 +159,18 @@ def test_append_block_checks_the_whole_block_and_keeps_order_with_append(tmp_pat
     with read_episode(writer.finish()) as episode:
         for name, values in streams.items():
             np.testing.assert_array_equal(episode[name], values)
+
+
+def test_flush_if_due_writes_the_frames_of_a_paused_recorder_after_the_interval(tmp_path):
+    path = tmp_path / "episode_000000.h5"
+    writer = EpisodeWriter(path, ATTRS, block_frames=1000, flush_interval_s=0.2)
+    writer.append({"obs/joints": [0.0]}, time=0.0)
+    writer.append({"obs/joints": [1.0]}, time=0.1)
+    assert writer.flush_if_due() is False and writer.flushed_frames == 0  # not yet due
+    walltime.sleep(0.25)  # paused: no frame arrives
+    assert writer.flush_if_due() is True and writer.flushed_frames == 2
+    with read_episode(partial_path(path), partial=True) as partial:
+        np.testing.assert_array_equal(partial["obs/joints"], [[0.0], [1.0]])
+    assert writer.flush_if_due() is False  # nothing buffered
+    writer.finish()
+    assert writer.flush_if_due() is False  # finished: a no-op, not an error
