@@ -6,7 +6,9 @@ frame at a time, as a recorder does, including finish() (fsync + rename), and
 with append_block (whole arrays, as converters and augmenters write); the
 reference np.save writes one .npy per stream, and is timed with and without an
 fsync so that the ratio compares like with like. Reading loads every stream,
-images included. MCAP export (PNG images) is timed against np.save too.
+images included, and is also compared with bare h5py reading the same episode
+file (the reader's own overhead: goal within 10 %). MCAP export (PNG images)
+is timed against np.save too.
 
 Usage: python bench/io.py [--repeats 5] [--layouts]   (--layouts also times other image layouts)
 """
@@ -32,6 +34,8 @@ from dpl_data.synthetic import synthetic_streams
 
 GOAL_WRITE = 0.5
 GOAL_READ = 0.8
+GOAL_READER_VS_H5PY = 0.9  # the reader's checks may cost at most 10 % over bare h5py on the same file
+PAIR_REPEATS = 20  # the reader-vs-h5py pair runs this many times `--repeats`
 CASES = {
     "towel 200 x stereo 64x64": dict(frames=200, joints=8, cameras={"left": (64, 64), "right": (64, 64)}),
     "stack 450 x 65x40": dict(frames=450, joints=3, cameras={"head": (40, 65)}),
@@ -48,6 +52,18 @@ def timed(fn: Callable[[], object], repeats: int, setup: Callable[[], object] | 
         fn()
         times.append(time.perf_counter() - start)
     return statistics.median(times)
+
+
+def timed_pair(first: Callable[[], object], second: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Median CPU seconds of two functions run alternately: on a shared machine the load drifts, and
+    alternating exposes both to the same drift; CPU time (process_time) leaves out time spent descheduled."""
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(repeats):
+        for fn, out in ((first, times[0]), (second, times[1])):
+            start = time.process_time()
+            fn()
+            out.append(time.process_time() - start)
+    return statistics.median(times[0]), statistics.median(times[1])
 
 
 def npy_save(streams: dict[str, np.ndarray], folder: Path, sync: bool) -> None:
@@ -119,6 +135,11 @@ def bench_case(label: str, streams: dict[str, np.ndarray], work: Path, repeats: 
     write = timed(lambda: dpl_write(streams, h5_path), repeats, lambda: clear(h5_dir))
     write_block = timed(lambda: dpl_write_block(streams, h5_path), repeats, lambda: clear(h5_dir))
     read = timed(lambda: dpl_read(h5_path), repeats)
+    # The reader against its floor, bare h5py reading the same episode file: alternated, CPU time, many runs
+    # (a read takes ~2 ms, and the 10 % it may cost is smaller than a shared machine's run-to-run scatter).
+    same_file_cpu, read_cpu = timed_pair(lambda: h5py_read(streams, h5_path), lambda: dpl_read(h5_path),
+                                         PAIR_REPEATS * repeats)
+    same_file_read = same_file_cpu * read / read_cpu  # in wall-clock terms, for the MB/s line
     size = h5_path.stat().st_size / 1e6
     print(f"\n{label}: {megabytes:.1f} MB of arrays, episode file {size:.1f} MB")
     print(f"  np.save            {megabytes / ref_write:8.0f} MB/s   "
@@ -132,10 +153,15 @@ def bench_case(label: str, streams: dict[str, np.ndarray], work: Path, repeats: 
     print(f"  np.load            {megabytes / ref_read:8.0f} MB/s")
     print(f"  bare h5py read     {megabytes / bare_read:8.0f} MB/s   ratio {ref_read / bare_read:5.2f}x np.load  "
           "(the HDF5 floor)")
+    print(f"  h5py, same file    {megabytes / same_file_read:8.0f} MB/s   ratio {ref_read / same_file_read:5.2f}x "
+          "np.load  (bare h5py reading the episode file itself)")
     print(f"  read_episode       {megabytes / read:8.0f} MB/s   ratio {ref_read / read:5.2f}x np.load  "
           f"(goal >= {GOAL_READ}x)")
+    print(f"  reader overhead    read_episode at {same_file_cpu / read_cpu:5.2f}x bare h5py on the same file  "
+          f"(CPU time, alternated, {PAIR_REPEATS * repeats} runs each; goal >= {GOAL_READER_VS_H5PY}x)")
     result = {"write_ratio": ref_write_sync / write, "write_ratio_nosync": ref_write / write,
-              "read_ratio": ref_read / read, "bare_read_ratio": ref_read / bare_read}
+              "read_ratio": ref_read / read, "bare_read_ratio": ref_read / bare_read,
+              "reader_vs_h5py": same_file_cpu / read_cpu}
     mcap_path = work / "episode_000000.mcap"
     export = timed(lambda: _mcap_export(h5_path, mcap_path), repeats, lambda: mcap_path.unlink(missing_ok=True))
     print(f"  MCAP export (PNG)  {megabytes / export:8.0f} MB/s   ratio {ref_write / export:5.2f}x np.save, "
@@ -181,6 +207,8 @@ def main() -> int:
             result = bench_case(label, streams, work, args.repeats)
             if result["write_ratio"] < GOAL_WRITE:
                 failed.append(f"{label}: write {result['write_ratio']:.2f}x < {GOAL_WRITE}x")
+            if result["reader_vs_h5py"] < GOAL_READER_VS_H5PY:
+                failed.append(f"{label}: reader {result['reader_vs_h5py']:.2f}x bare h5py < {GOAL_READER_VS_H5PY}x")
             if result["read_ratio"] < GOAL_READ:
                 failed.append(f"{label}: read {result['read_ratio']:.2f}x < {GOAL_READ}x")
             if args.layouts:

@@ -9,6 +9,7 @@ loaded; images stay on disk until asked for, frame by frame or whole.
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,6 @@ from dpl_data.schema import (
     is_image,
     normalize_attributes,
     spec_for,
-    validate_stream,
 )
 
 
@@ -37,10 +37,11 @@ class StreamInfo:
     each) only when asked, since most readers never need them.
     """
 
-    def __init__(self, name: str, dataset: h5py.Dataset) -> None:
+    def __init__(self, name: str, dataset: h5py.Dataset, shape: tuple[int, ...], dtype: np.dtype) -> None:
         self.name = name
-        self.shape: tuple[int, ...] = tuple(dataset.shape[1:])  # per frame
-        self.dtype: np.dtype = dataset.dtype
+        self.frames = int(shape[0])
+        self.shape: tuple[int, ...] = tuple(shape[1:])  # per frame
+        self.dtype: np.dtype = dtype
         self.dataset = dataset  # the open HDF5 handle; data is read only when indexed
         self._names: list[str] | None = None
         self._unit: str | None = None
@@ -81,15 +82,15 @@ class Episode:
     def __init__(self, path: Path, file: h5py.File) -> None:
         self.path = path
         self._file = file
-        found = decode_attribute(file.attrs.get("dpl_format", "none"))
+        found = _format_version(file)
         if found != FORMAT_VERSION:
             raise EpisodeFileError(f"{self.path}: not a dpl episode (dpl_format {found}, expected {FORMAT_VERSION})")
         self._attrs: dict[str, Any] | None = None
         self.streams = self._read_streams()
-        self.length = int(self.streams["time"].dataset.shape[0])
+        self.length = self.streams["time"].frames
         file_size = os.fstat(file.id.get_vfd_handle()).st_size
-        for name, info in self.streams.items():
-            check_stored_extent(self.path, name, info.dataset, file_size)
+        for info in self.streams.values():
+            check_stored_extent(self.path, info, file_size)
         self._time = self._checked_time()
 
     @property
@@ -105,30 +106,30 @@ class Episode:
         return self._attrs
 
     def _read_streams(self) -> dict[str, StreamInfo]:
-        # visit() lists names only (10x cheaper than visititems); leaves are the datasets.
-        names: list[str] = []
-        self._file.visit(names.append)
-        found: dict[str, h5py.Dataset] = {}
-        for name in names:
-            if not any(other.startswith(name + "/") for other in names):
-                item = self._file[name]
-                if isinstance(item, h5py.Dataset):
-                    found[name] = item
+        # One low-level visit gives every object's name and type; opening the datasets by the
+        # low-level API costs half of `file[name]` (which repeats the path lookup and type check).
+        visited: list[tuple[bytes, int]] = []
+        h5py.h5o.visit(self._file.id, lambda name, info: visited.append((name, info.type)), info=True)
+        found: dict[str, h5py.Dataset] = {
+            name.decode(): h5py.Dataset(h5py.h5o.open(self._file.id, name))
+            for name, kind in visited if kind == h5py.h5o.TYPE_DATASET
+        }
         if "time" not in found:
             raise EpisodeFileError(f"{self.path}: missing stream 'time'")
         if not any(name.startswith("obs/") for name in found):
             raise EpisodeFileError(f"{self.path}: missing streams: no obs/* stream")
-        time = found["time"]
-        if time.ndim != 1:
-            raise EpisodeFileError(f"{self.path}: time must be 1-D, got shape {time.shape}")
-        length = time.shape[0]
+        layouts = {name: (dataset.shape, dataset.dtype) for name, dataset in found.items()}
+        time_shape = layouts["time"][0]
+        if len(time_shape) != 1:
+            raise EpisodeFileError(f"{self.path}: time must be 1-D, got shape {time_shape}")
         streams = {}
         for name, dataset in found.items():
+            shape, dtype = layouts[name]
             try:
-                check_layout(name, dataset.dtype, dataset.shape, length)
+                check_layout(name, dtype, shape, time_shape[0])
             except SchemaError as exc:
                 raise EpisodeFileError(f"{self.path}: {exc}") from exc
-            streams[name] = StreamInfo(name, dataset)
+            streams[name] = StreamInfo(name, dataset, shape, dtype)
         return streams
 
     def _checked_time(self) -> np.ndarray:
@@ -169,11 +170,9 @@ class Episode:
             raise EpisodeFileError(f"{self.path}: no stream {name!r}; streams: {', '.join(sorted(self.streams))}")
         if name == "time":
             return self._time.copy()  # read and checked on open
-        array = self._read(name)
-        try:
-            validate_stream(name, array, self.length)
-        except SchemaError as exc:
-            raise EpisodeFileError(f"{self.path}: {exc}") from exc
+        array = self._read(name)  # its layout was checked on open; only the values are left
+        if not is_image(name) and not np.isfinite(array).all():
+            raise EpisodeFileError(f"{self.path}: {name}: holds NaN or Inf")
         return array
 
     def frames(self, camera: str) -> h5py.Dataset:
@@ -211,27 +210,44 @@ class Episode:
 MAX_COMPRESSION_RATIO = 1100
 
 
-def frames_the_file_holds(dataset: h5py.Dataset, file_size: int) -> int:
-    """The most frames of `dataset` that a file of `file_size` bytes can hold (its real extent, not its claim)."""
-    frame_bytes = max(int(np.prod(dataset.shape[1:], dtype=np.int64)) * dataset.dtype.itemsize, 1)
-    if dataset.shape[0] * frame_bytes <= file_size:
-        return int(dataset.shape[0])  # the common case, decided without reading the filter list
+def frames_the_file_holds(dataset: h5py.Dataset, file_size: int,
+                          layout: tuple[tuple[int, ...], np.dtype] | None = None) -> int:
+    """The most frames of `dataset` that a file of `file_size` bytes can hold (its real extent, not its claim).
+
+    layout: (shape, dtype) where the caller has them already (saves two HDF5 property reads).
+    """
+    shape, dtype = layout if layout is not None else (dataset.shape, dataset.dtype)
+    frame_bytes = max(math.prod(shape[1:]) * dtype.itemsize, 1)  # Python ints: no overflow, 10x cheaper than np
+    if shape[0] * frame_bytes <= file_size:
+        return int(shape[0])  # the common case, decided without reading the filter list
     filtered = dataset.id.get_create_plist().get_nfilters() > 0
     return int(file_size * (MAX_COMPRESSION_RATIO if filtered else 1) // frame_bytes)
 
 
-def check_stored_extent(path: Path, name: str, dataset: h5py.Dataset, file_size: int) -> None:
-    """Refuse a dataset whose declared size the file cannot hold, before anything allocates it.
+def check_stored_extent(path: Path, info: StreamInfo, file_size: int) -> None:
+    """Refuse a stream whose declared size the file cannot hold, before anything allocates it.
 
     A forged or damaged file can declare 2**31 frames in a few KB (chunks never
     written read back as the fill value): reading it would allocate the whole
     declared size. Uncompressed data cannot exceed the file's size; compressed
     data cannot exceed it by more than MAX_COMPRESSION_RATIO.
     """
-    holds = frames_the_file_holds(dataset, file_size)
-    if dataset.shape[0] > holds:
-        raise EpisodeFileError(f"{path}: {name} declares {dataset.shape[0]} frames, more than the "
+    holds = frames_the_file_holds(info.dataset, file_size, ((info.frames, *info.shape), info.dtype))
+    if info.frames > holds:
+        raise EpisodeFileError(f"{path}: {info.name} declares {info.frames} frames, more than the "
                                f"{file_size}-byte file holds (at most {holds})")
+
+
+def _format_version(file: h5py.File) -> Any:
+    """The root attribute `dpl_format`, read through the low-level API (a quarter of the high-level cost)."""
+    if not h5py.h5a.exists(file.id, b"dpl_format"):
+        return "none"
+    attribute = h5py.h5a.open(file.id, b"dpl_format")
+    if attribute.shape != () or attribute.dtype.kind not in "iu":
+        return decode_attribute(file.attrs["dpl_format"])  # not a dpl integer: let the message quote it
+    value = np.empty((), dtype=attribute.dtype)
+    attribute.read(value)
+    return int(value)
 
 
 def read_episode(path: str | os.PathLike[str], *, partial: bool = False) -> Episode:
