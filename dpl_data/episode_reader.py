@@ -33,18 +33,35 @@ from dpl_data.schema import (
 class StreamInfo:
     """What a stream holds, read from the file without loading it.
 
-    shape and dtype are read on open; names and unit (HDF5 attributes, ~30 us
-    each) only when asked, since most readers never need them.
+    shape and dtype are read on open, through h5py's low-level dataset handle
+    (the high-level `h5py.Dataset` costs as much again to build and to read
+    through, so it is made only for those who ask for `dataset`); names and
+    unit (HDF5 attributes, ~30 us each) only when asked, since most readers never need them.
     """
 
-    def __init__(self, name: str, dataset: h5py.Dataset, shape: tuple[int, ...], dtype: np.dtype) -> None:
+    def __init__(self, name: str, dataset_id: h5py.h5d.DatasetID, shape: tuple[int, ...], dtype: np.dtype) -> None:
         self.name = name
         self.frames = int(shape[0])
         self.shape: tuple[int, ...] = tuple(shape[1:])  # per frame
         self.dtype: np.dtype = dtype
-        self.dataset = dataset  # the open HDF5 handle; data is read only when indexed
+        self._id = dataset_id
+        self._dataset: h5py.Dataset | None = None
         self._names: list[str] | None = None
         self._unit: str | None = None
+
+    @property
+    def dataset(self) -> h5py.Dataset:
+        """The open HDF5 dataset; data is read only when indexed (`[k]`, `[a:b]`)."""
+        if self._dataset is None:
+            self._dataset = h5py.Dataset(self._id)
+        return self._dataset
+
+    def read(self) -> np.ndarray:
+        """The whole stream (frames, *shape), by one low-level read into a new array."""
+        array = np.empty((self.frames, *self.shape), dtype=self.dtype)
+        if array.size:
+            self._id.read(h5py.h5s.ALL, h5py.h5s.ALL, array)
+        return array
 
     @property
     def names(self) -> list[str]:
@@ -106,30 +123,28 @@ class Episode:
         return self._attrs
 
     def _read_streams(self) -> dict[str, StreamInfo]:
-        # One low-level visit gives every object's name and type; opening the datasets by the
-        # low-level API costs half of `file[name]` (which repeats the path lookup and type check).
+        # One low-level visit gives every object's name and type; low-level handles cost a
+        # fraction of `file[name]`, which repeats the path lookup and builds a Python wrapper.
         visited: list[tuple[bytes, int]] = []
         h5py.h5o.visit(self._file.id, lambda name, info: visited.append((name, info.type)), info=True)
-        found: dict[str, h5py.Dataset] = {
-            name.decode(): h5py.Dataset(h5py.h5o.open(self._file.id, name))
-            for name, kind in visited if kind == h5py.h5o.TYPE_DATASET
-        }
+        found = {name.decode(): h5py.h5o.open(self._file.id, name)
+                 for name, kind in visited if kind == h5py.h5o.TYPE_DATASET}
         if "time" not in found:
             raise EpisodeFileError(f"{self.path}: missing stream 'time'")
         if not any(name.startswith("obs/") for name in found):
             raise EpisodeFileError(f"{self.path}: missing streams: no obs/* stream")
-        layouts = {name: (dataset.shape, dataset.dtype) for name, dataset in found.items()}
+        try:
+            layouts = {name: (dataset_id.shape, dataset_id.dtype) for name, dataset_id in found.items()}
+        except (TypeError, ValueError) as exc:  # a datatype numpy has no equivalent for
+            raise EpisodeFileError(f"{self.path}: a stream of an unsupported HDF5 datatype ({exc})") from exc
         time_shape = layouts["time"][0]
         if len(time_shape) != 1:
             raise EpisodeFileError(f"{self.path}: time must be 1-D, got shape {time_shape}")
         streams = {}
-        for name, dataset in found.items():
+        for name, dataset_id in found.items():
             shape, dtype = layouts[name]
-            try:
-                check_layout(name, dtype, shape, time_shape[0])
-            except SchemaError as exc:
-                raise EpisodeFileError(f"{self.path}: {exc}") from exc
-            streams[name] = StreamInfo(name, dataset, shape, dtype)
+            _check_layout(self.path, name, dtype, shape, time_shape[0])
+            streams[name] = StreamInfo(name, dataset_id, shape, dtype)
         return streams
 
     def _checked_time(self) -> np.ndarray:
@@ -137,17 +152,18 @@ class Episode:
         if self.length == 0:
             raise EpisodeFileError(f"{self.path}: no frames (an episode holds at least one)")
         time = self._read("time")
-        steps = np.diff(time)
-        if not np.isfinite(time).all():
+        # Strictly increasing with finite ends means finite throughout (a NaN fails the comparison).
+        if not (math.isfinite(time[0]) and math.isfinite(time[-1])):
             raise EpisodeFileError(f"{self.path}: time holds NaN or Inf")
-        if not (steps > 0).all():
-            k = int(np.argmin(steps > 0)) + 1
+        increasing = np.diff(time) > 0
+        if not increasing.all():
+            k = int(np.argmin(increasing)) + 1
             raise EpisodeFileError(f"{self.path}: time must increase: frame {k} at {time[k]} s after {time[k - 1]} s")
         return time
 
     def _read(self, name: str) -> np.ndarray:
         try:
-            return self.streams[name].dataset[()]
+            return self.streams[name].read()
         except OSError as exc:
             raise EpisodeFileError(f"{self.path}: {name}: unreadable ({exc})") from exc
 
@@ -205,22 +221,39 @@ class Episode:
         self.close()
 
 
+_LAYOUTS_SEEN: set[tuple[str, str, tuple[int, ...]]] = set()  # (name, dtype, frame shape) that passed check_layout
+
+
+def _check_layout(path: Path, name: str, dtype: np.dtype, shape: tuple[int, ...], length: int) -> None:
+    """check_layout, remembered per (name, dtype, frame shape): a loader opens thousands of files of a few layouts."""
+    key = (name, dtype.str, tuple(shape[1:]))
+    try:
+        if key not in _LAYOUTS_SEEN or len(shape) == 0:
+            check_layout(name, dtype, shape, length)
+            if len(_LAYOUTS_SEEN) < 4096:
+                _LAYOUTS_SEEN.add(key)
+        elif shape[0] != length:
+            raise SchemaError(f"{name}: {shape[0]} frames, but time has {length}")
+    except SchemaError as exc:
+        raise EpisodeFileError(f"{path}: {exc}") from exc
+
+
 # Deflate's largest possible ratio is about 1032:1 (LZF's is lower): no filtered dataset in a file of
 # N bytes can hold more than this many times N bytes of data.
 MAX_COMPRESSION_RATIO = 1100
 
 
-def frames_the_file_holds(dataset: h5py.Dataset, file_size: int,
-                          layout: tuple[tuple[int, ...], np.dtype] | None = None) -> int:
-    """The most frames of `dataset` that a file of `file_size` bytes can hold (its real extent, not its claim).
-
-    layout: (shape, dtype) where the caller has them already (saves two HDF5 property reads).
-    """
-    shape, dtype = layout if layout is not None else (dataset.shape, dataset.dtype)
-    frame_bytes = max(math.prod(shape[1:]) * dtype.itemsize, 1)  # Python ints: no overflow, 10x cheaper than np
-    if shape[0] * frame_bytes <= file_size:
-        return int(shape[0])  # the common case, decided without reading the filter list
-    filtered = dataset.id.get_create_plist().get_nfilters() > 0
+def frames_the_file_holds(stream: h5py.Dataset | StreamInfo, file_size: int) -> int:
+    """The most frames of a dataset (or of a stream whose layout was read already) that a file of
+    `file_size` bytes can hold: its real extent, not its claim."""
+    if isinstance(stream, StreamInfo):
+        frames, frame_shape, dtype, dataset_id = stream.frames, stream.shape, stream.dtype, stream._id
+    else:
+        frames, frame_shape, dtype, dataset_id = stream.shape[0], stream.shape[1:], stream.dtype, stream.id
+    frame_bytes = max(math.prod(frame_shape) * dtype.itemsize, 1)  # Python ints: no overflow, 10x cheaper than np
+    if frames * frame_bytes <= file_size:
+        return int(frames)  # the common case, decided without reading the filter list
+    filtered = dataset_id.get_create_plist().get_nfilters() > 0
     return int(file_size * (MAX_COMPRESSION_RATIO if filtered else 1) // frame_bytes)
 
 
@@ -232,7 +265,7 @@ def check_stored_extent(path: Path, info: StreamInfo, file_size: int) -> None:
     declared size. Uncompressed data cannot exceed the file's size; compressed
     data cannot exceed it by more than MAX_COMPRESSION_RATIO.
     """
-    holds = frames_the_file_holds(info.dataset, file_size, ((info.frames, *info.shape), info.dtype))
+    holds = frames_the_file_holds(info, file_size)
     if info.frames > holds:
         raise EpisodeFileError(f"{path}: {info.name} declares {info.frames} frames, more than the "
                                f"{file_size}-byte file holds (at most {holds})")
@@ -240,9 +273,10 @@ def check_stored_extent(path: Path, info: StreamInfo, file_size: int) -> None:
 
 def _format_version(file: h5py.File) -> Any:
     """The root attribute `dpl_format`, read through the low-level API (a quarter of the high-level cost)."""
-    if not h5py.h5a.exists(file.id, b"dpl_format"):
+    try:
+        attribute = h5py.h5a.open(file.id, b"dpl_format")
+    except KeyError:
         return "none"
-    attribute = h5py.h5a.open(file.id, b"dpl_format")
     if attribute.shape != () or attribute.dtype.kind not in "iu":
         return decode_attribute(file.attrs["dpl_format"])  # not a dpl integer: let the message quote it
     value = np.empty((), dtype=attribute.dtype)
