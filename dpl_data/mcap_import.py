@@ -47,8 +47,9 @@ MAX_PENDING_FRAMES = 256  # frames held while waiting for a slow topic; more mea
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 _EPISODE_STEM = re.compile(r"^episode_(\d{6,})$")
 # What the mcap package, its decompressors and protobuf raise on damaged input.
+# (RecursionError: JSON nested deeper than Python's stack, a RuntimeError subclass, listed for the reader.)
 _CORRUPT = (McapError, EOFError, struct.error, ValueError, KeyError, IndexError, TypeError,
-            zstandard.ZstdError, DecodeError, RuntimeError)
+            zstandard.ZstdError, DecodeError, RuntimeError, RecursionError)
 _EXPECTED_SCHEMA = {"time": "dpl.Time", "joints": "foxglove.JointStates", "image": "foxglove.CompressedImage",
                     "vector": "dpl.Vector"}
 
@@ -121,7 +122,7 @@ def _decode_attributes(path: Path, raw: dict[str, str]) -> dict[str, Any]:
         else:
             try:
                 attrs[key] = json.loads(text)
-            except json.JSONDecodeError as exc:
+            except (json.JSONDecodeError, RecursionError) as exc:
                 raise ConversionError(f"{path}: {EPISODE_METADATA}: {key} = {text!r} is not JSON") from exc
             if ATTRIBUTE_TYPES[key] is bool and not isinstance(attrs[key], bool):
                 raise ConversionError(f"{path}: {EPISODE_METADATA}: {key} = {text!r} is not true/false")
@@ -146,8 +147,8 @@ def _decode_stream(path: Path, name: str, text: str) -> StreamEntry:
     try:
         spec = spec_for(name)
         entry = json.loads(text)
-    except (SchemaError, json.JSONDecodeError) as exc:
-        raise ConversionError(f"{where}: {exc}") from exc
+    except (SchemaError, json.JSONDecodeError, RecursionError) as exc:
+        raise ConversionError(f"{where}: {exc.__class__.__name__ if isinstance(exc, RecursionError) else exc}") from exc
     if not isinstance(entry, dict):
         raise ConversionError(f"{where}: expected a JSON object")
     topic, dtype, shape = entry.get("topic"), entry.get("dtype"), entry.get("shape")

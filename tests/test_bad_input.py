@@ -400,3 +400,44 @@ def test_a_dataset_without_write_permission_is_refused(tmp_path, capsys, synthet
                      ["convert", root, "--to", "hdf5", "--out", locked / "h"],
                      ["convert", root, "--to", "robomimic", "--out", locked / "r.hdf5"]):
             assert_refused_in(tmp_path, capsys, args, match="locked")
+
+
+def rewrite_mcap(src: Path, dst: Path, metadata=lambda name, m: m, message=lambda topic, data: data) -> Path:
+    """Copy an MCAP record by record, letting `metadata` and `message` change what is copied."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    with open(src, "rb") as f, open(dst, "wb") as out:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        writer = Writer(out, compression=CompressionType.ZSTD)
+        writer.start()
+        for m in reader.iter_metadata():
+            writer.add_metadata(m.name, metadata(m.name, dict(m.metadata)))
+        schemas = {sid: writer.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()}
+        channels = {cid: writer.register_channel(c.topic, c.message_encoding, schemas[c.schema_id], c.metadata)
+                    for cid, c in summary.channels.items()}
+        for _, channel, msg in reader.iter_messages(log_time_order=False):
+            writer.add_message(channels[channel.id], msg.log_time, message(channel.topic, msg.data), msg.publish_time)
+        writer.finish()
+    return dst
+
+
+NESTED = "[" * 100_000 + "]" * 100_000
+
+
+@pytest.mark.parametrize("where", ["stream metadata", "episode metadata", "message"])
+def test_deeply_nested_json_in_an_mcap_is_refused(tmp_path, capsys, synthetic_dataset, where):
+    code, err = run_cli(capsys, ["convert", synthetic_dataset.root, "--to", "mcap", "--out", tmp_path / "mcap"])
+    assert code == 0, err
+    good = sorted((tmp_path / "mcap").glob("*.mcap"))[0]
+    if where == "stream metadata":
+        bad = rewrite_mcap(good, tmp_path / "bad.mcap",
+                           metadata=lambda name, m: {**m, "obs/joints": NESTED} if name == "dpl_streams" else m)
+    elif where == "episode metadata":
+        bad = rewrite_mcap(good, tmp_path / "bad.mcap",
+                           metadata=lambda name, m: {**m, "seed": NESTED} if name == "dpl_episode" else m)
+    else:
+        bad = rewrite_mcap(good, tmp_path / "bad.mcap",
+                           message=lambda topic, data: NESTED.encode() if topic == "/time" else data)
+    assert_refused_in(tmp_path, capsys, ["convert", bad, "--to", "hdf5", "--out", tmp_path / "back"], match="bad.mcap")
