@@ -139,7 +139,7 @@ def bench_case(label: str, streams: dict[str, np.ndarray], work: Path, repeats: 
     # (a read takes ~2 ms, and the 10 % it may cost is smaller than a shared machine's run-to-run scatter).
     same_file_cpu, read_cpu = timed_pair(lambda: h5py_read(streams, h5_path), lambda: dpl_read(h5_path),
                                          PAIR_REPEATS * repeats)
-    same_file_read = same_file_cpu * read / read_cpu  # in wall-clock terms, for the MB/s line
+    same_file_read = timed(lambda: h5py_read(streams, h5_path), repeats)  # wall clock, as every other line
     size = h5_path.stat().st_size / 1e6
     print(f"\n{label}: {megabytes:.1f} MB of arrays, episode file {size:.1f} MB")
     print(f"  np.save            {megabytes / ref_write:8.0f} MB/s   "
