@@ -10,19 +10,18 @@ either the old manifest or the new one. Keys that later steps add (`stereo`,
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import re
 import tempfile
-import time
 from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dpl_data.dataset_lock import LOCK_TIMEOUT_S, hold_lock
 from dpl_data.episode_reader import Episode, read_episode
 from dpl_data.episode_writer import EpisodeWriter, fsync_path
 from dpl_data.errors import DatasetError, DplError, SchemaError
@@ -36,8 +35,6 @@ EPISODES = "episodes"
 MANIFEST_VERSION = 1
 SPLITS = ("train", "valid", "test")
 EPISODE_NAME = re.compile(r"^episode_(\d{6,})\.h5$")
-LOCK_TIMEOUT_S = 30.0  # how long a writer waits for another one's lock before giving up
-LOCK_POLL_S = 0.01
 
 
 def _inside_episodes(root: Path, file: str) -> Path:
@@ -183,32 +180,9 @@ class Dataset:
 
     # --- writing ------------------------------------------------------------------
 
-    @contextmanager
-    def lock(self) -> Iterator[None]:
-        """Exclusive lock on the dataset, waited for up to `lock_timeout_s` [s] while another writer holds it.
-
-        flock has no timeout of its own, so the wait polls every 10 ms: a writer
-        holds the lock only to pick an episode number or rewrite the manifest
-        (milliseconds), so a timeout means a stuck process, named in the error.
-        """
-        try:
-            handle = open(self.root / LOCK, "a")
-        except OSError as exc:
-            raise DatasetError(f"{self.root}: cannot write the dataset ({exc.strerror or exc})") from exc
-        try:
-            deadline = time.monotonic() + self.lock_timeout_s
-            while True:
-                try:
-                    fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                    break
-                except BlockingIOError as exc:
-                    if time.monotonic() >= deadline:
-                        raise DatasetError(f"{self.root}: another process has held {LOCK} for over "
-                                           f"{self.lock_timeout_s:g} s; is a writer stuck?") from exc
-                    time.sleep(LOCK_POLL_S)
-            yield
-        finally:
-            handle.close()
+    def lock(self) -> AbstractContextManager[None]:
+        """Exclusive lock on the dataset, waited for up to `lock_timeout_s` [s] (see dataset_lock)."""
+        return hold_lock(self.root, LOCK, self.lock_timeout_s)
 
     def new_episode(self, attrs: Mapping[str, Any], **writer_options: Any) -> EpisodeWriter:
         """A writer for the next episode; finishing it adds it to the manifest."""

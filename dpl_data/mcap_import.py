@@ -34,6 +34,7 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from dpl_data.dataset import EPISODES, Dataset, episode_filename
 from dpl_data.episode_writer import EpisodeWriter, partial_path
 from dpl_data.errors import ConversionError, DplError, SchemaError
+from dpl_data.image_headers import jpeg_size, png_size
 from dpl_data.input_paths import require_file
 from dpl_data.mcap_export import (
     DATASET_METADATA,
@@ -44,7 +45,6 @@ from dpl_data.mcap_export import (
 from dpl_data.schema import ATTRIBUTE_TYPES, camera_of, frame_shape_ok, is_image, normalize_attributes, spec_for
 
 MAX_PENDING_FRAMES = 256  # frames held while waiting for a slow topic; more means the file is not frame-interleaved
-_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 _EPISODE_STEM = re.compile(r"^episode_(\d{6,})$")
 # What the mcap package, its decompressors and protobuf raise on damaged input.
 # (RecursionError: JSON nested deeper than Python's stack, a RuntimeError subclass, listed for the reader.)
@@ -196,56 +196,12 @@ def read_mcap_info(path: str | os.PathLike[str]) -> McapInfo:
     return McapInfo(path, attrs, streams, split)
 
 
-def _png_size(data: bytes) -> tuple[int, int] | None:
-    """(height, width) from a PNG header, to refuse a bomb before decoding it."""
-    if len(data) >= 24 and data[:8] == _PNG_MAGIC:
-        width, height = struct.unpack(">II", data[16:24])
-        return height, width
-    return None
-
-
-# JPEG frame headers (SOF0..SOF15 but DHT, JPG and DAC) carry the image size; the entropy-coded data starts at SOS.
-_JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
-_JPEG_SOS, _JPEG_STANDALONE = 0xDA, frozenset([0x01, *range(0xD0, 0xDA)])
-
-
-def jpeg_size(data: bytes) -> tuple[int, int] | None:
-    """(height, width) from a JPEG's frame header, found by walking its marker segments; None if not a JPEG.
-
-    Why by hand: OpenCV gives no size without decoding, and a few bytes that
-    claim 30000x30000 pixels made cv2.imdecode allocate 5 GiB.
-    """
-    if data[:2] != b"\xff\xd8":
-        return None
-    at = 2
-    while at + 4 <= len(data):
-        if data[at] != 0xFF:
-            return None
-        marker = data[at + 1]
-        if marker == 0xFF:  # fill byte before a marker
-            at += 1
-            continue
-        if marker in _JPEG_STANDALONE:
-            at += 2
-            continue
-        if marker == _JPEG_SOS:
-            return None  # image data before any frame header
-        (length,) = struct.unpack(">H", data[at + 2:at + 4])
-        if marker in _JPEG_SOF:
-            if at + 9 > len(data):
-                return None
-            height, width = struct.unpack(">HH", data[at + 5:at + 9])
-            return height, width
-        at += 2 + length
-    return None
-
-
 def _decode_image(path: Path, entry: StreamEntry, message: Any, frame: int) -> np.ndarray:
     where = f"{path}: {entry.topic} frame {frame}"
     if message.format not in ("png", "jpeg", "jpg"):
         raise ConversionError(f"{where}: image format {message.format!r}; dpl reads png or jpeg")
     data = bytes(message.data)
-    size = _png_size(data) if message.format == "png" else jpeg_size(data)
+    size = png_size(data) if message.format == "png" else jpeg_size(data)
     if size is None:  # no header we can read: decoding it could allocate whatever it claims
         raise ConversionError(f"{where}: not a {message.format} image (no readable header)")
     if size != entry.shape[:2]:

@@ -326,7 +326,7 @@ def test_a_jpeg_bomb_in_an_mcap_is_refused_from_its_header(tmp_path, capsys, syn
 
 
 def test_the_jpeg_header_reader_finds_the_size_of_real_jpegs():
-    from dpl_data.mcap_import import jpeg_size
+    from dpl_data.image_headers import jpeg_size
 
     for shape in ((40, 65, 3), (1, 1, 3), (480, 640, 3)):
         for flags in ([cv2.IMWRITE_JPEG_QUALITY, 90], [cv2.IMWRITE_JPEG_PROGRESSIVE, 1]):
