@@ -138,8 +138,10 @@ class Dataset:
             check_manifest(manifest, MANIFEST_VERSION)
         except SchemaError as exc:
             raise DatasetError(f"{path}: {exc}") from exc
-        for entry in manifest["episodes"]:
-            _inside_episodes(path.parent, entry["file"])
+        for entry in manifest["episodes"]:  # by name here (cheap for any size); symlinks when a file is opened
+            file = entry["file"]
+            if os.path.isabs(file) or not os.path.normpath(file).startswith(EPISODES + os.sep):
+                raise DatasetError(f"{path}: episode path {file!r} leaves the dataset directory")
         return manifest
 
     # --- paths --------------------------------------------------------------------
