@@ -4,7 +4,8 @@ Other packages (and third parties) add commands through the entry-point group
 `dpl.commands` (name = "module:typer_app"); a plug-in is imported only when its
 command runs, so `dpl info` never imports torch or mujoco.
 
-Every DplError becomes one line on stderr and exit code 2; so do usage errors.
+Every DplError becomes one line on stderr and exit code 2; so do usage errors and
+the file system's refusals (OSError: permissions, a full disk).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import warnings
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Annotated, Any
@@ -184,9 +186,15 @@ def _unloaded() -> None:  # only reached if a plug-in was not attached by name
     raise DplError("plug-in command not loaded")
 
 
+def _one_line_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                     file: Any = None, line: str | None = None) -> None:
+    print(f"dpl: warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry: run the app, turning DplError and usage errors into one line and exit code 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    warnings.showwarning = _one_line_warning  # a warning is one line too, not Python's two
     try:
         _attach_plugins(argv)
         command = typer.main.get_command(app)
@@ -209,6 +217,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("dpl: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # the file system said no (permissions, a full disk, a path gone): bad input, not a bug
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"dpl: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except Exception as exc:  # a bug: still one line, with a way to see the traceback
         if os.environ.get("DPL_DEBUG"):
             raise

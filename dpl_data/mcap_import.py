@@ -34,6 +34,8 @@ from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from dpl_data.dataset import EPISODES, Dataset, episode_filename
 from dpl_data.episode_writer import EpisodeWriter, partial_path
 from dpl_data.errors import ConversionError, DplError, SchemaError
+from dpl_data.image_headers import jpeg_size, png_size
+from dpl_data.input_paths import require_file
 from dpl_data.mcap_export import (
     DATASET_METADATA,
     EPISODE_METADATA,
@@ -43,11 +45,11 @@ from dpl_data.mcap_export import (
 from dpl_data.schema import ATTRIBUTE_TYPES, camera_of, frame_shape_ok, is_image, normalize_attributes, spec_for
 
 MAX_PENDING_FRAMES = 256  # frames held while waiting for a slow topic; more means the file is not frame-interleaved
-_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 _EPISODE_STEM = re.compile(r"^episode_(\d{6,})$")
 # What the mcap package, its decompressors and protobuf raise on damaged input.
+# (RecursionError: JSON nested deeper than Python's stack, a RuntimeError subclass, listed for the reader.)
 _CORRUPT = (McapError, EOFError, struct.error, ValueError, KeyError, IndexError, TypeError,
-            zstandard.ZstdError, DecodeError, RuntimeError)
+            zstandard.ZstdError, DecodeError, RuntimeError, RecursionError)
 _EXPECTED_SCHEMA = {"time": "dpl.Time", "joints": "foxglove.JointStates", "image": "foxglove.CompressedImage",
                     "vector": "dpl.Vector"}
 
@@ -120,7 +122,7 @@ def _decode_attributes(path: Path, raw: dict[str, str]) -> dict[str, Any]:
         else:
             try:
                 attrs[key] = json.loads(text)
-            except json.JSONDecodeError as exc:
+            except (json.JSONDecodeError, RecursionError) as exc:
                 raise ConversionError(f"{path}: {EPISODE_METADATA}: {key} = {text!r} is not JSON") from exc
             if ATTRIBUTE_TYPES[key] is bool and not isinstance(attrs[key], bool):
                 raise ConversionError(f"{path}: {EPISODE_METADATA}: {key} = {text!r} is not true/false")
@@ -145,8 +147,8 @@ def _decode_stream(path: Path, name: str, text: str) -> StreamEntry:
     try:
         spec = spec_for(name)
         entry = json.loads(text)
-    except (SchemaError, json.JSONDecodeError) as exc:
-        raise ConversionError(f"{where}: {exc}") from exc
+    except (SchemaError, json.JSONDecodeError, RecursionError) as exc:
+        raise ConversionError(f"{where}: {exc.__class__.__name__ if isinstance(exc, RecursionError) else exc}") from exc
     if not isinstance(entry, dict):
         raise ConversionError(f"{where}: expected a JSON object")
     topic, dtype, shape = entry.get("topic"), entry.get("dtype"), entry.get("shape")
@@ -173,9 +175,7 @@ def _decode_stream(path: Path, name: str, text: str) -> StreamEntry:
 
 def read_mcap_info(path: str | os.PathLike[str]) -> McapInfo:
     """The episode attributes and stream layout of a dpl MCAP file, checked; refuses foreign files."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConversionError(f"{path}: no such file")
+    path = require_file(path, "an .mcap file", ConversionError)
     records: dict[str, dict[str, str]] = {}
     with _reading(path), open(path, "rb") as stream:
         reader = make_reader(stream, validate_crcs=True)
@@ -196,21 +196,15 @@ def read_mcap_info(path: str | os.PathLike[str]) -> McapInfo:
     return McapInfo(path, attrs, streams, split)
 
 
-def _png_size(data: bytes) -> tuple[int, int] | None:
-    """(height, width) from a PNG header, to refuse a bomb before decoding it."""
-    if len(data) >= 24 and data[:8] == _PNG_MAGIC:
-        width, height = struct.unpack(">II", data[16:24])
-        return height, width
-    return None
-
-
 def _decode_image(path: Path, entry: StreamEntry, message: Any, frame: int) -> np.ndarray:
     where = f"{path}: {entry.topic} frame {frame}"
     if message.format not in ("png", "jpeg", "jpg"):
         raise ConversionError(f"{where}: image format {message.format!r}; dpl reads png or jpeg")
     data = bytes(message.data)
-    size = _png_size(data)
-    if size is not None and size != entry.shape[:2]:
+    size = png_size(data) if message.format == "png" else jpeg_size(data)
+    if size is None:  # no header we can read: decoding it could allocate whatever it claims
+        raise ConversionError(f"{where}: not a {message.format} image (no readable header)")
+    if size != entry.shape[:2]:
         raise ConversionError(f"{where}: image is {size[0]}x{size[1]}, stream is {entry.shape[0]}x{entry.shape[1]}")
     bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
     if bgr is None:
@@ -294,7 +288,8 @@ def import_mcap_episode(
     final = dataset.root / EPISODES / episode_filename(_index_for(path, dataset, index))
     skipped: dict[str, int] = {}
     writer = EpisodeWriter(final, attrs, names=names, camera_info=cameras,
-                           on_finish=lambda p: dataset.add_episode(p, split=info.split))
+                           on_finish=lambda p: dataset.add_episode(p, split=info.split),
+                           check_before_commit=dataset.check_fits)
     try:
         assembler = _FrameAssembler(path, info.streams, writer.append)
         decoders = {"protobuf": ProtobufDecoderFactory(), "json": JsonDecoderFactory()}
