@@ -12,6 +12,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
+
 from train.errors import RunError
 from train.models import model_spec
 from train.models.spec import Policy
@@ -35,3 +37,19 @@ def load_policy(run: str | os.PathLike[str], weights: str = "best") -> Policy:
         load_network_state(network, load_checkpoint(path, spec.name)["network"], path)
     network.eval()
     return spec.make_policy(network, config, stored["normalization"])
+
+
+def lower_hidden_state(policy: Policy) -> np.ndarray | None:
+    """The hidden states h of the lower (per-modality) LSTMs after the last `step`, concatenated (S,).
+
+    For a policy whose `state` is the hierarchical LSTM's list of (h, c) per LSTM, the union LSTM
+    last (qdm, ssarnn); None for a policy without one (lstm, promp) or before the first step.
+    The evaluator projects these onto two PCA dimensions (paper 000 Fig. 5, paper 001 Fig. 5).
+    """
+    state = getattr(policy, "state", None)
+    if not isinstance(state, list | tuple) or len(state) < 2:
+        return None
+    lower = [hc[0] for hc in state[:-1] if isinstance(hc, tuple | list) and len(hc) == 2]
+    if not lower:
+        return None
+    return np.concatenate([np.asarray(h.detach().cpu().numpy(), np.float32).reshape(-1) for h in lower])

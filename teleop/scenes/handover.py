@@ -181,12 +181,15 @@ class HandoverScene(Scene):
 
     # --- perturbations ------------------------------------------------------------
 
-    def move_object(self, task: str | None = None, y: float | None = None) -> None:
-        """Retarget the human's reach from now on: to task `task` or to lateral `y` [m].
+    def move_object(self, task: str | None = None, y: float | None = None, to: str | float | None = None) -> None:
+        """Retarget the human's reach from now on: to task `task` or to lateral `y` [m] (`to`: either,
+        under the name every scene's move_object takes).
 
         The palm bends smoothly towards the new point; the handover time stays unless
         less than MIN_CORRECTION_S / speed is left, then it moves to now + that.
         """
+        if to is not None and task is None and y is None:
+            task, y = (to, None) if isinstance(to, str) else (None, float(to))
         if (task is None) == (y is None):
             raise SceneError(f"handover: move_object takes task= ({', '.join(self.positions)}) or y=, not both")
         if self._handover is not None:

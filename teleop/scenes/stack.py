@@ -252,13 +252,14 @@ class StackScene(Scene):
 
     # --- perturbations ------------------------------------------------------------
 
-    def move_object(self, position: str | float = "A") -> None:
-        """Move the cups still on the start spot to `position` (label A-E or y [m]), as paper 000 Fig. 3(D).
+    def move_object(self, position: str | float = "A", to: str | float | None = None) -> None:
+        """Move the cups still on the start spot to `position` (label A-E or y [m]), as paper 000 Fig. 3(D);
+        `to` is the same argument under the name every scene's move_object takes.
 
         Cups already picked or placed stay. The new spot must be clear of them
         (centres at least one mouth width plus 1 cm apart along the table).
         """
-        _, y = self.resolve_position(position)
+        _, y = self.resolve_position(position if to is None else to)
         on_spot = []
         for k, body in enumerate(self._cup_bodies):
             rim = self.data.xpos[body]

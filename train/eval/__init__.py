@@ -1,0 +1,1 @@
+"""Closed-loop evaluation: conditions, trials, the reference controllers, success tables and pictures."""

@@ -1,0 +1,83 @@
+"""A trained run as a trial controller: inference every H commands, or ACT-style temporal ensembling.
+
+Multi-timestep prediction (paper 000): the policy sees the latest camera frame,
+returns the commands of the next H steps, and they go out one per command
+period before it is asked again (at 70 Hz with H = 3, inference at 23 Hz).
+
+`--ensemble` (ACT, Zhao et al. 2023): the policy is asked at every command
+step, and the command sent at step t is the weighted mean of every prediction
+made for t, weights exp(-m i) with i = 0 the oldest (m = 0.01 as in ACT).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+from teleop.scenes import Command, Scene
+from train.eval.trial import TrialSpec
+from train.policy import load_policy, lower_hidden_state
+from train.policy_rollout import to_command
+
+ENSEMBLE_M = 0.01  # ACT's temporal-ensembling weight decay
+GRIPPER_CLOSED_ABOVE = {"stack": 0.2, "towel": 0.5, "handover": 0.5}  # stack: holding a cup reads ~0.45
+DEMO_RATE_HZ = {"stack": 10.0, "towel": 10.0, "handover": 50.0}  # the rate each task's demonstrations have
+DEFAULT_COMMAND_HZ = {"qdm": 70.0, "ssarnn": 10.0, "lstm": 50.0, "promp": 50.0}  # papers 000, 001, 002
+DEFAULT_CAMERA_FPS = {"qdm": 35.0, "ssarnn": 10.0, "lstm": 50.0, "promp": 50.0}
+MODEL_TASK = {"qdm": "stack", "ssarnn": "towel", "lstm": "handover", "promp": "handover"}
+
+
+class PolicyController:
+    """Drives a trial with `load_policy(run)`; keeps the lower LSTMs' hidden state of every inference."""
+
+    def __init__(self, run: Path, model: str, ensemble: bool = False) -> None:
+        self.policy = load_policy(run)
+        self.model, self.ensemble = model, ensemble
+        self.task = MODEL_TASK[model]
+        self.name = f"{model}{'+ensemble' if ensemble else ''}"
+        self.needs_images = any(name.startswith("obs/images") for name in _inputs(model))
+        self.threshold = GRIPPER_CLOSED_ABOVE[self.task]
+        self.hidden_states: list[np.ndarray] = []
+
+    def time_scale(self, scene: Scene, command_hz: float) -> float:
+        return command_hz / DEMO_RATE_HZ[self.task]
+
+    def start(self, scene: Scene, spec: TrialSpec) -> None:
+        self.policy.reset()
+        self.plan: deque[np.ndarray] = deque()
+        self.predictions: dict[int, list[np.ndarray]] = {}
+        self.step = 0
+        self.hidden_states = []
+
+    def act(self, obs: dict[str, np.ndarray], t: float, new_frame: bool) -> Command | None:
+        if self.ensemble:
+            row = self._ensembled(obs)
+        else:
+            if not self.plan:
+                self.plan.extend(self._infer(obs))
+            row = self.plan.popleft()
+        self.step += 1
+        return to_command(self.policy.names, row, self.threshold)
+
+    def _infer(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        rows = np.asarray(self.policy.step(obs), dtype=np.float64).reshape(-1, len(self.policy.names))
+        hidden = lower_hidden_state(self.policy)
+        if hidden is not None:
+            self.hidden_states.append(hidden)
+        return rows
+
+    def _ensembled(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        for offset, row in enumerate(self._infer(obs)):
+            self.predictions.setdefault(self.step + offset, []).append(row)
+        rows = np.asarray(self.predictions.pop(self.step))
+        weights = np.exp(-ENSEMBLE_M * np.arange(len(rows)))
+        return (weights[:, None] * rows).sum(axis=0) / weights.sum()
+
+
+def _inputs(model: str) -> tuple[str, ...]:
+    """The observation streams a model reads (images cost a render each frame)."""
+    if model in ("qdm", "ssarnn"):
+        return ("obs/images", "obs/ee_pos", "obs/gripper", "obs/joints")
+    return ("obs/human/palm", "obs/human/elbow")
