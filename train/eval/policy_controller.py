@@ -18,6 +18,7 @@ import numpy as np
 
 from teleop.scenes import Command, Scene
 from train.eval.trial import TrialSpec
+from train.models.spec import Policy
 from train.policy import load_policy, lower_hidden_state
 from train.policy_rollout import to_command
 
@@ -26,20 +27,26 @@ GRIPPER_CLOSED_ABOVE = {"stack": 0.2, "towel": 0.5, "handover": 0.5}  # stack: h
 DEMO_RATE_HZ = {"stack": 10.0, "towel": 10.0, "handover": 50.0}  # the rate each task's demonstrations have
 DEFAULT_COMMAND_HZ = {"qdm": 70.0, "ssarnn": 10.0, "lstm": 50.0, "promp": 50.0}  # papers 000, 001, 002
 DEFAULT_CAMERA_FPS = {"qdm": 35.0, "ssarnn": 10.0, "lstm": 50.0, "promp": 50.0}
+IMAGE_MODELS = ("qdm", "ssarnn")  # the models that read camera frames (a render each)
 MODEL_TASK = {"qdm": "stack", "ssarnn": "towel", "lstm": "handover", "promp": "handover"}
 
 
 class PolicyController:
-    """Drives a trial with `load_policy(run)`; keeps the lower LSTMs' hidden state of every inference."""
+    """Drives a trial with a policy (`from_run`: `load_policy(run)`); keeps the lower LSTMs' hidden state
+    after every inference (`hidden_states`, for the PCA picture)."""
 
-    def __init__(self, run: Path, model: str, ensemble: bool = False) -> None:
-        self.policy = load_policy(run)
-        self.model, self.ensemble = model, ensemble
+    def __init__(self, policy: Policy, model: str, ensemble: bool = False) -> None:
+        self.policy, self.model, self.ensemble = policy, model, ensemble
         self.task = MODEL_TASK[model]
         self.name = f"{model}{'+ensemble' if ensemble else ''}"
-        self.needs_images = any(name.startswith("obs/images") for name in _inputs(model))
+        self.needs_images = model in IMAGE_MODELS
         self.threshold = GRIPPER_CLOSED_ABOVE[self.task]
         self.hidden_states: list[np.ndarray] = []
+        self.inferences = 0
+
+    @classmethod
+    def from_run(cls, run: Path, model: str, ensemble: bool = False) -> PolicyController:
+        return cls(load_policy(run), model, ensemble)
 
     def time_scale(self, scene: Scene, command_hz: float) -> float:
         return command_hz / DEMO_RATE_HZ[self.task]
@@ -50,6 +57,7 @@ class PolicyController:
         self.predictions: dict[int, list[np.ndarray]] = {}
         self.step = 0
         self.hidden_states = []
+        self.inferences = 0
 
     def act(self, obs: dict[str, np.ndarray], t: float, new_frame: bool) -> Command | None:
         if self.ensemble:
@@ -62,6 +70,7 @@ class PolicyController:
         return to_command(self.policy.names, row, self.threshold)
 
     def _infer(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        self.inferences += 1
         rows = np.asarray(self.policy.step(obs), dtype=np.float64).reshape(-1, len(self.policy.names))
         hidden = lower_hidden_state(self.policy)
         if hidden is not None:
@@ -74,10 +83,3 @@ class PolicyController:
         rows = np.asarray(self.predictions.pop(self.step))
         weights = np.exp(-ENSEMBLE_M * np.arange(len(rows)))
         return (weights[:, None] * rows).sum(axis=0) / weights.sum()
-
-
-def _inputs(model: str) -> tuple[str, ...]:
-    """The observation streams a model reads (images cost a render each frame)."""
-    if model in ("qdm", "ssarnn"):
-        return ("obs/images", "obs/ee_pos", "obs/gripper", "obs/joints")
-    return ("obs/human/palm", "obs/human/elbow")

@@ -39,7 +39,7 @@ class ControllerRecipe:
             raise EvalError("a controller needs a baseline or a run")
         from train.eval.policy_controller import PolicyController
 
-        return PolicyController(self.run, self.model, self.ensemble)
+        return PolicyController.from_run(self.run, self.model, self.ensemble)
 
 
 _worker: dict[str, object] = {}  # per worker process: its controller and its scenes by task

@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from train.eval.conditions import condition_for
 from train.eval.trial import TrialResult
 
 CSV_FIELDS = ("controller", "condition", "command_hz", "position", "trials", "successes", "success_rate",
               "mean_task_time_s", "mean_handover_distance_cm", "mean_arrival_lead_s")
-MOVE_ROWS = {"move-A-E": "A→E", "move-E-A": "E→A"}
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,11 @@ class Cell:
 
 
 def row_of(result: TrialResult) -> str:
-    return MOVE_ROWS.get(result.spec.condition, result.spec.position)
+    """The table row of a trial: its position, or "A→E" for a condition that moves the object from a fixed start."""
+    condition = condition_for(result.spec.task, result.spec.condition)
+    if condition.start is None:
+        return result.spec.position
+    return f"{condition.start}→{condition.events[0].params['to']}"
 
 
 def cells(results: Sequence[TrialResult]) -> list[Cell]:

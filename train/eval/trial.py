@@ -143,6 +143,7 @@ def run_trial(scene: Scene, controller: TrialController, spec: TrialSpec) -> Tri
     if spec.task == "handover":
         result.handover_distance_m = scene.handover_distance()
         result.arrival_lead_s = _arrival_lead(np.asarray(ee[1:]), scene, period)
+        result.extras["palm_end"] = np.asarray(scene.reach.end, dtype=float).tolist()
     hidden = getattr(controller, "hidden_states", None)
     if hidden:
         result.hidden = np.asarray(hidden, dtype=np.float32)

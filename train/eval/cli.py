@@ -1,0 +1,108 @@
+"""`dpl eval RUN` or `dpl eval --baseline NAME [--data DIR]`: closed-loop trials into a success table.
+
+Parses options into EvalOptions and calls `evaluate`; prints the markdown
+table and where the files went. Defaults are the papers': the model's command
+and camera rates (qdm 70 Hz / 35 fps, ssarnn 10 Hz, lstm 50 Hz), A–E (tasks
+1–3 for the handover), 10 trials, the neutral condition.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from train.eval.errors import EvalError
+
+app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
+
+
+@app.command()
+def eval_command(
+    run: Annotated[Path | None, typer.Argument(help="a trained run directory (or give --baseline)")] = None,
+    baseline: Annotated[str | None, typer.Option(help="none | replay-mean | replay-nearest | expert")] = None,
+    data: Annotated[Path | None, typer.Option(help="dataset the replays play (its training split)")] = None,
+    task: Annotated[str | None, typer.Option(help="towel | stack | handover (default: the data's or run's)")] = None,
+    positions: Annotated[str | None, typer.Option(help="e.g. A,B,C,D,E (default: all of the task's)")] = None,
+    trials: Annotated[int, typer.Option(help="trials per position and condition")] = 10,
+    command_hz: Annotated[float | None, typer.Option("--command-hz", help="commands per second")] = None,
+    camera_fps: Annotated[float | None, typer.Option("--camera-fps", help="new camera frames per second")] = None,
+    condition: Annotated[str, typer.Option(help="comma list of neutral, black-bg, lighting, perturb, noise, "
+                                                "obstacle, move-A-E, move-E-A")] = "neutral",
+    ensemble: Annotated[bool, typer.Option(help="ACT-style temporal ensembling instead of every-H inference")] = False,
+    workers: Annotated[int, typer.Option(help="worker processes (spawned)")] = 1,
+    seed: Annotated[int, typer.Option(help="trial i of each cell gets seed + i")] = 0,
+    speed: Annotated[float | None, typer.Option(help="handover: the human's time scale 0.4..1.6")] = None,
+    out: Annotated[Path | None, typer.Option(help="output directory (default: RUN/eval or runs/eval-NAME)")] = None,
+) -> None:
+    """Run closed-loop trials of a trained run or a reference and write the success table."""
+    from train.eval.conditions import parse_conditions
+    from train.eval.evaluate import TASK_POSITIONS, EvalOptions, evaluate
+    from train.eval.runner import ControllerRecipe
+
+    names = parse_conditions(condition)
+    if (run is None) == (baseline is None):
+        raise EvalError("give a run directory or --baseline NAME (none, replay-mean, replay-nearest, expert)")
+    if run is not None:
+        recipe, run_task, command_hz, camera_fps = _run_recipe(run, ensemble, command_hz, camera_fps)
+        task = task or run_task
+        out = out or run / "eval"
+    else:
+        recipe = ControllerRecipe(baseline=baseline, data=data)
+        task = _data_task(baseline, data, task)
+        out = out or Path("runs") / f"eval-{baseline}-{task}"
+    if task not in TASK_POSITIONS:
+        raise EvalError(f"unknown task {task!r}; tasks: {', '.join(TASK_POSITIONS)}")
+    chosen = tuple(p.strip() for p in (positions or TASK_POSITIONS[task]).split(",") if p.strip())
+    options = EvalOptions(task=task, recipe=recipe, out=out, positions=chosen, conditions=names, trials=trials,
+                          command_hz=command_hz, camera_fps=camera_fps, workers=workers, seed=seed, speed=speed)
+    results = _with_progress(options, evaluate)
+    from train.eval.table import to_markdown
+
+    typer.echo(to_markdown(results))
+    typer.echo(f"wrote results.csv, results.md, trials.json and pictures into {out}")
+
+
+def _run_recipe(run: Path, ensemble: bool, command_hz: float | None,
+                camera_fps: float | None) -> tuple[object, str, float | None, float | None]:
+    from train.eval.policy_controller import DEFAULT_CAMERA_FPS, DEFAULT_COMMAND_HZ, MODEL_TASK
+    from train.eval.runner import ControllerRecipe
+    from train.run_dir import read_run
+
+    model = str(read_run(run)["model"])
+    if model not in MODEL_TASK:
+        raise EvalError(f"{run}: a {model!r} run; dpl eval runs {', '.join(MODEL_TASK)}")
+    hz = command_hz or DEFAULT_COMMAND_HZ[model]
+    fps = camera_fps or min(DEFAULT_CAMERA_FPS[model], hz)
+    return ControllerRecipe(run=run, model=model, ensemble=ensemble), MODEL_TASK[model], hz, fps
+
+
+def _data_task(baseline: str | None, data: Path | None, task: str | None) -> str:
+    """The task of --data (which --task, if given, must match), or --task alone for none/expert."""
+    if data is None:
+        if task is None or str(baseline).startswith("replay"):
+            raise EvalError(f"--baseline {baseline} needs --data DIR" + ("" if str(baseline).startswith("replay")
+                                                                          else " or --task"))
+        return task
+    from dpl_data.dataset import open_dataset
+
+    data_task = open_dataset(data).task
+    if task is not None and task != data_task:
+        raise EvalError(f"{data}: a {data_task} dataset, not {task}")
+    return data_task
+
+
+def _with_progress(options: object, evaluate: object) -> list:
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from train.eval.evaluate import trial_specs
+
+    total = len(trial_specs(options))
+    err = Console(stderr=True, highlight=False)
+    with Progress(TextColumn("trials"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=err,
+                  transient=True, disable=not sys.stderr.isatty()) as bar:
+        job = bar.add_task("", total=total)
+        return evaluate(options, on_done=lambda _: bar.advance(job))
