@@ -78,9 +78,10 @@ def evaluate(options: EvalOptions, on_done: Callable[[TrialResult], None] | None
     _write(options.out / "results.md", to_markdown(results))
     _write(options.out / "trials.json", json.dumps([_trial_record(r) for r in results], indent=1))
     if options.pictures:
-        from train.eval.pictures import hidden_state_pca, trajectories
+        from train.eval.pictures import attention_frames, hidden_state_pca, trajectories
 
         trajectories(results, options.out / "trajectories.png")
+        attention_frames(results, options.out / "attention.png")
         if any(r.hidden is not None for r in results):
             hidden_state_pca(results, options.out / "hidden_pca.png")
     return results

@@ -30,15 +30,18 @@ def _groups(results: Sequence[TrialResult]) -> dict[str, list[TrialResult]]:
 def trajectories(results: Sequence[TrialResult], path: Path) -> Path:
     """One row per (controller, condition, position), x/y/z [m] over time [s]: green success, red failure."""
     groups = list(_groups(results).items())[:MAX_GROUPS]
-    fig, axes = plt.subplots(len(groups), 3, figsize=(11, 2.0 * len(groups) + 0.6), squeeze=False, sharex="row")
+    paths = np.concatenate([r.ee_path for r in results])
+    moving = [k for k in range(3) if np.ptp(paths[:, k]) > 1e-6] or [0]  # the stack's arm never leaves x = 0
+    fig, axes = plt.subplots(len(groups), len(moving), figsize=(3.7 * len(moving), 2.0 * len(groups) + 0.6),
+                             squeeze=False, sharex="row")
     for (label, trials), row in zip(groups, axes, strict=True):
         for r in trials:
             t = np.arange(len(r.ee_path)) / r.spec.command_hz
-            for k, ax in enumerate(row):
+            for k, ax in zip(moving, row, strict=True):
                 ax.plot(t, r.ee_path[:, k], color="tab:green" if r.success else "tab:red", lw=0.9, alpha=0.8)
         successes = sum(r.success for r in trials)
         row[0].set_title(f"{label}: {successes}/{len(trials)} succeeded", loc="left", fontsize=9)
-        for k, ax in enumerate(row):
+        for k, ax in zip(moving, row, strict=True):
             ax.set_ylabel(f"ee {AXES[k]} [m]", fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
@@ -79,3 +82,25 @@ def hidden_state_pca(results: Sequence[TrialResult], path: Path) -> Path:
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def attention_frames(results: Sequence[TrialResult], path: Path) -> Path | None:
+    """The frames the policy saw in the first trial that kept any, its attention points drawn on them."""
+    trial = next((r for r in results if r.extras.get("snapshots")), None)
+    if trial is None:
+        return None
+    shots = trial.extras["snapshots"]
+    fig, axes = plt.subplots(1, len(shots), figsize=(2.6 * len(shots), 2.4), squeeze=False)
+    for (inference, frame, points), ax in zip(shots, axes[0], strict=True):
+        height, width = frame.shape[:2]
+        ax.imshow(frame)
+        ax.scatter(points[:, 0] * (width - 1), points[:, 1] * (height - 1), s=30, c=np.arange(len(points)),
+                   cmap="autumn", edgecolors="white", linewidths=0.6)
+        ax.set_title(f"inference {inference}", fontsize=8)
+        ax.axis("off")
+    fig.suptitle(f"attention points, {trial.controller} at {row_of(trial)} ({trial.spec.condition})", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+

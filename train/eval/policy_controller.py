@@ -28,6 +28,8 @@ DEMO_RATE_HZ = {"stack": 10.0, "towel": 10.0, "handover": 50.0}  # the rate each
 DEFAULT_COMMAND_HZ = {"qdm": 70.0, "ssarnn": 10.0, "lstm": 50.0, "promp": 50.0}  # papers 000, 001, 002
 DEFAULT_CAMERA_FPS = {"qdm": 35.0, "ssarnn": 10.0, "lstm": 50.0, "promp": 50.0}
 IMAGE_MODELS = ("qdm", "ssarnn")  # the models that read camera frames (a render each)
+SNAPSHOT_EVERY = 12  # inferences between the frames kept with their attention points (for the picture)
+SNAPSHOTS = 6  # frames kept per trial
 MODEL_TASK = {"qdm": "stack", "ssarnn": "towel", "lstm": "handover", "promp": "handover"}
 
 
@@ -42,6 +44,7 @@ class PolicyController:
         self.needs_images = model in IMAGE_MODELS
         self.threshold = GRIPPER_CLOSED_ABOVE[self.task]
         self.hidden_states: list[np.ndarray] = []
+        self.snapshots: list[tuple[int, np.ndarray, np.ndarray]] = []  # (inference, frame, points (K, 2) in [0, 1])
         self.inferences = 0
 
     @classmethod
@@ -57,6 +60,7 @@ class PolicyController:
         self.predictions: dict[int, list[np.ndarray]] = {}
         self.step = 0
         self.hidden_states = []
+        self.snapshots = []
         self.inferences = 0
 
     def act(self, obs: dict[str, np.ndarray], t: float, new_frame: bool) -> Command | None:
@@ -75,7 +79,21 @@ class PolicyController:
         hidden = lower_hidden_state(self.policy)
         if hidden is not None:
             self.hidden_states.append(hidden)
+        if (self.inferences - 1) % SNAPSHOT_EVERY == 0 and len(self.snapshots) < SNAPSHOTS:
+            self._snapshot(obs)
         return rows
+
+    def _snapshot(self, obs: dict[str, np.ndarray]) -> None:
+        """Keep the frame the policy saw and the attention points it put on it (qdm: (K, 2); ssarnn: the
+        encoder's points of the first camera)."""
+        points = getattr(self.policy, "points", None)
+        if isinstance(points, dict):
+            points = points.get("encoder")
+            points = None if points is None else points[0]
+        cameras = sorted(key for key in obs if key.startswith("obs/images/"))
+        if points is not None and cameras:
+            frame, points = np.array(obs[cameras[0]]), np.asarray(points, np.float32).reshape(-1, 2)
+            self.snapshots.append((self.inferences, frame, points))
 
     def _ensembled(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         for offset, row in enumerate(self._infer(obs)):

@@ -147,6 +147,9 @@ def run_trial(scene: Scene, controller: TrialController, spec: TrialSpec) -> Tri
     hidden = getattr(controller, "hidden_states", None)
     if hidden:
         result.hidden = np.asarray(hidden, dtype=np.float32)
+    snapshots = getattr(controller, "snapshots", None)
+    if snapshots:
+        result.extras["snapshots"] = list(snapshots)
     result.wall_s = time.perf_counter() - started
     return result
 
