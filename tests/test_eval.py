@@ -30,6 +30,7 @@ from train.eval.errors import EvalError
 from train.eval.policy_controller import ENSEMBLE_M, PolicyController
 from train.eval.runner import ControllerRecipe, run_trials
 from train.eval.table import to_csv, to_markdown
+from train.eval.trajectory_error import TIME_SCALES, offline_errors, trajectory_error
 from train.eval.trial import TrialSpec, run_trial
 
 
@@ -218,3 +219,30 @@ def test_dpl_eval_baseline_writes_the_table_and_bad_options_write_nothing(tmp_pa
         assert bad.returncode == 2, (args, bad.stderr)
         assert message in bad.stderr and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
         assert not (tmp_path / "bad").exists()
+
+
+def test_trajectory_error_is_eq_3_the_mean_distance_after_resampling_to_100_points():
+    t = np.linspace(0, 1, 40)[:, None]
+    recorded = np.hstack([t, 2 * t])
+    assert trajectory_error(recorded, recorded) == 0.0
+    shifted = recorded + [0.3, 0.4]  # 0.5 apart at every point
+    assert trajectory_error(recorded, shifted) == pytest.approx(0.5)
+    longer = np.hstack([np.linspace(0, 1, 97)[:, None], 2 * np.linspace(0, 1, 97)[:, None]])
+    assert trajectory_error(recorded, longer) == pytest.approx(0.0, abs=1e-12)  # same path, other length
+    with_tail = np.vstack([shifted[:-3], np.full((3, 2), np.nan)])  # an LSTM's frames without a window
+    assert trajectory_error(recorded, with_tail) == pytest.approx(0.5)
+
+
+def test_offline_errors_at_seven_time_scales_are_zero_for_a_perfect_predictor_and_the_offset_for_a_biased_one(
+        handover):
+    rng = np.random.default_rng(0)
+    episodes = []
+    for _ in range(2):
+        human = np.cumsum(rng.normal(0, 0.01, (60, 6)), axis=0)
+        episodes.append((human, np.hstack([human, np.zeros((60, 1))])))
+    rows = offline_errors({"perfect": lambda h: np.hstack([h, np.zeros((len(h), 1))]),
+                           "biased": lambda h: np.hstack([h[:, :1] + 0.1, h[:, 1:], np.zeros((len(h), 1))])},
+                          episodes, handover.forward_kinematics)
+    assert [(r.method, r.scale) for r in rows][:7] == [("perfect", s) for s in TIME_SCALES]
+    assert all(r.joint_rad[0] == pytest.approx(0.0, abs=1e-12) and r.ee_cm[0] < 1e-6 for r in rows[:7])
+    assert all(r.joint_rad[0] == pytest.approx(0.1) and r.ee_cm[0] > 1.0 for r in rows[7:])  # s0 swings the arm

@@ -36,12 +36,20 @@ def eval_command(
     seed: Annotated[int, typer.Option(help="trial i of each cell gets seed + i")] = 0,
     speed: Annotated[float | None, typer.Option(help="handover: the human's time scale 0.4..1.6")] = None,
     out: Annotated[Path | None, typer.Option(help="output directory (default: RUN/eval or runs/eval-NAME)")] = None,
+    trajectory_error: Annotated[bool, typer.Option("--trajectory-error", help="handover: paper 002's eq. (3) "
+                                                   "error on --data's test split at 0.4x-1.6x instead of "
+                                                   "closed-loop trials")] = False,
+    promp: Annotated[list[Path] | None, typer.Option(help="with --trajectory-error: ProMP (or other) runs "
+                                                        "to compare")] = None,
 ) -> None:
     """Run closed-loop trials of a trained run or a reference and write the success table."""
     from train.eval.conditions import parse_conditions
     from train.eval.evaluate import TASK_POSITIONS, EvalOptions, evaluate
     from train.eval.runner import ControllerRecipe
 
+    if trajectory_error:
+        _offline(run, [*(promp or [])], data, out)
+        return
     names = parse_conditions(condition)
     if (run is None) == (baseline is None):
         raise EvalError("give a run directory or --baseline NAME (none, replay-mean, replay-nearest, expert)")
@@ -63,6 +71,28 @@ def eval_command(
 
     typer.echo(to_markdown(results))
     typer.echo(f"wrote results.csv, results.md, trials.json and pictures into {out}")
+
+
+def _offline(run: Path | None, others: list[Path], data: Path | None, out: Path | None) -> None:
+    """Eq. (3) errors of `run` and `others` on the test split of `data`, written and printed."""
+    from teleop.scenes import make_scene
+    from train.eval.trajectory_error import held_out_episodes, offline_errors, run_predictor, to_markdown
+
+    if run is None or data is None:
+        raise EvalError("--trajectory-error needs a run (lstm or promp) and --data DIR with a test split")
+    episodes = held_out_episodes(data)
+    predictors = dict(run_predictor(path) for path in (run, *others))
+    scene = make_scene("handover")
+    try:
+        rows = offline_errors(predictors, episodes, scene.forward_kinematics)
+    finally:
+        scene.close()
+    out = out or run / "eval"
+    out.mkdir(parents=True, exist_ok=True)
+    table = to_markdown(rows)
+    (out / "trajectory_error.md").write_text(table, encoding="utf-8")
+    typer.echo(table)
+    typer.echo(f"wrote trajectory_error.md into {out} ({len(episodes)} test episodes)")
 
 
 def _run_recipe(run: Path, ensemble: bool, command_hz: float | None,
