@@ -2,7 +2,7 @@
 
 The robot is a fixed torso with a stereo head and a left arm of 8 joints plus a
 parallel gripper (9 joint values, as the paper's AIREC-Basic arm + gripper).
-The towel is a MuJoCo `flexcomp` grid of 7 x 9 vertices (18 cm x 24 cm) whose
+The towel is a MuJoCo `flexcomp` grid of 7 x 9 vertices (9 cm x 24 cm) whose
 top row is pinned to a hanger; the hanger is a trolley that slides along a
 horizontal bar in front of the robot, driven by a stiff position actuator, so a
 moving hanger drags the cloth with real inertia. The cloth hangs flat and
@@ -70,9 +70,12 @@ HOME_EE_M = np.array([0.16, 0.22, 0.80])  # grasp point at rest: low in front of
 GRASP_ROT = np.diag([-1.0, 1.0, -1.0])  # pinch frame: fingers up (site -z = world +z), opening along world x
 
 TOWEL_GRID = (7, 9)  # vertices across x down (issue: "e.g. 7x9 vertices")
+# towel.xml spaces the columns 1.5 cm apart: 9 cm across. At 18 cm a demonstration replayed open
+# loop still pinched the towel 7 cm (one position) away, so B and D were solved by replaying A, C
+# or E (issue 10); at 9 cm that replay misses (tests/test_eval_hard_conditions.py).
 GRASP_RADIUS_M = 0.035  # cloth vertices this close to the grasp point count as grasped
 LIFT_CLEAR_M = 0.05  # grasped cloth must rise this far above where it hung (issue: "e.g. 5 cm")
-SETTLE_S = 3.0  # the cloth settles under gravity once, at construction
+SETTLE_S = 6.0  # the cloth settles under gravity once, at construction (the 9 cm towel still swayed 2.6 mm after 3 s)
 
 MOVE_DIRECTIONS = {"A_to_E": ("A", "E"), "E_to_A": ("E", "A")}
 

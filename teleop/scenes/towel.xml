@@ -106,7 +106,7 @@
       <joint name="hanger_slide" type="slide" axis="0 -1 0" range="-0.3 0.3" damping="20"/>
       <geom name="hanger_hook" class="decor" type="box" pos="0 0 -0.02" size="0.008 0.01 0.02" rgba="0.2 0.2 0.22 1"/>
       <geom name="hanger_rail" class="decor" type="box" pos="0 0 -0.045" size="0.006 0.1 0.006" rgba="0.2 0.2 0.22 1"/>
-      <flexcomp name="towel" type="grid" dim="2" count="7 9 1" spacing="0.03 0.03 0.03" pos="0 0 -0.175"
+      <flexcomp name="towel" type="grid" dim="2" count="7 9 1" spacing="0.015 0.03 0.03" pos="0 0 -0.175"
                 xyaxes="0 1 0 0 0 1" mass="0.06" radius="0.003" rgba="0.85 0.3 0.25 1">
         <contact condim="4" friction="1.5 0.02 0.002" selfcollide="none"
                  solref="0.008 1" solimp="0.95 0.99 0.001"/>
