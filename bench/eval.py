@@ -1,10 +1,11 @@
-"""Evaluation throughput: trials per second with 1 and 2 spawned workers, and the controller's share of a trial.
+"""Evaluation throughput: trials per second with 1 and 2 workers, and the controller's share of a trial.
 
-1. The same trials (handover by default, replaying the expert's commands or any
-   baseline) run in this process, then in 1 and 2 spawned worker processes;
-   the ratio of 2 workers against 1 is the figure (goal: at least 1.8x on two
-   free cores). Worker start-up (importing MuJoCo and torch, building the
-   scene) is timed apart, since a long evaluation pays it once.
+1. The same trials (handover by default, any baseline) run in this process
+   (1 worker) and in 2 spawned worker processes; the figure is the steady
+   rate, counted from when each worker's first trial came back (worker
+   start-up, importing MuJoCo and torch and building the scene, is paid once
+   per evaluation), and its ratio 2 workers / 1 (goal: at least 1.8x on two
+   free cores).
 2. The controller's share of a trial's wall time: the time inside
    `controller.act` (the policy's inference for a run) over the trial's wall
    time, for the baseline and, with --run, for a trained policy.
@@ -12,7 +13,9 @@
 The load average is printed beside the figures: on a shared machine another
 process's work lands in our wall time.
 
-Usage: python bench/eval.py [--task handover] [--baseline expert] [--trials 12] [--run RUN]
+Usage: python -m bench.eval [--task handover] [--baseline expert] [--trials 24] [--run RUN]
+(as a module: `python bench/eval.py` would put bench/ first on the path, where bench/augment.py hides the
+augment package that the lstm and ssarnn models import.)
 """
 
 from __future__ import annotations
@@ -37,11 +40,14 @@ def specs_for(task: str, trials: int, command_hz: float) -> list[TrialSpec]:
                       camera_fps=min(command_hz, 35.0)) for i in range(trials)]
 
 
-def timed(recipe: ControllerRecipe, specs: list[TrialSpec], workers: int) -> tuple[float, list]:
-    """Wall seconds of running every spec, worker start-up included, and the results."""
+def timed(recipe: ControllerRecipe, specs: list[TrialSpec], workers: int) -> tuple[float, float, list]:
+    """(wall seconds of the whole call, start-up included; steady trials/s after the first `workers`
+    trials came back, i.e. without the workers' start-up; the results)."""
     start = time.perf_counter()
-    results = run_trials(recipe, specs, workers)
-    return time.perf_counter() - start, results
+    done: list[float] = []
+    results = run_trials(recipe, specs, workers, on_done=lambda _: done.append(time.perf_counter()))
+    steady = (len(done) - workers) / (done[-1] - done[workers - 1]) if len(done) > workers else float("nan")
+    return time.perf_counter() - start, steady, results
 
 
 def main() -> None:
@@ -49,24 +55,20 @@ def main() -> None:
     parser.add_argument("--task", default="handover")
     parser.add_argument("--baseline", default="expert")
     parser.add_argument("--data", type=Path, default=None)
-    parser.add_argument("--trials", type=int, default=12)
+    parser.add_argument("--trials", type=int, default=24)
     parser.add_argument("--run", type=Path, default=None, help="a trained run: its policy's share of a trial")
     args = parser.parse_args()
     recipe = ControllerRecipe(baseline=args.baseline, data=args.data)
     specs = specs_for(args.task, args.trials, TASK_COMMAND_HZ[args.task])
     print(f"load average before: {os.getloadavg()[0]:.2f}; {args.trials} {args.task} trials of {args.baseline}")
-    startup = {}  # start-up plus one trial per worker: what every evaluation pays before its trials
-    for workers in (1, 2):
-        startup[workers], _ = timed(recipe, specs[:workers], workers)
     rows = []
     for workers in (1, 2):
-        wall, results = timed(recipe, specs, workers)
-        rows.append((workers, wall, len(specs) / wall, sum(r.success for r in results)))
-    print("| workers | wall [s] | trials/s | ratio to 1 worker | successes | start-up + one trial per worker [s] |")
-    print("|---|---|---|---|---|---|")
-    for workers, wall, rate, successes in rows:
-        print(f"| {workers} | {wall:.1f} | {rate:.2f} | {rate / rows[0][2]:.2f} | {successes}/{len(specs)} "
-              f"| {startup[workers]:.1f} |")
+        wall, steady, results = timed(recipe, specs, workers)
+        rows.append((workers, wall, steady, sum(r.success for r in results)))
+    print("| workers | wall of the call [s] | steady trials/s | ratio to 1 worker | successes |")
+    print("|---|---|---|---|---|")
+    for workers, wall, steady, successes in rows:
+        print(f"| {workers} | {wall:.1f} | {steady:.2f} | {steady / rows[0][2]:.2f} | {successes}/{len(specs)} |")
     print(f"goal: 2 workers at least {SPEEDUP_GOAL}x one; load average after: {os.getloadavg()[0]:.2f}")
     shares = [("baseline " + args.baseline, recipe, specs)]
     if args.run is not None:
