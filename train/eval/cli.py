@@ -136,3 +136,22 @@ def _with_progress(options: object, evaluate: object) -> list:
                   transient=True, disable=not sys.stderr.isatty()) as bar:
         job = bar.add_task("", total=total)
         return evaluate(options, on_done=lambda _: bar.advance(job))
+
+
+reproduce_app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
+
+
+@reproduce_app.command()
+def reproduce_command(
+    paper: Annotated[str, typer.Argument(help="lstm (paper 002); qdm and ssarnn are not reproduced yet")],
+    quick: Annotated[bool, typer.Option(help="a few episodes and epochs: minutes on 2 cores")] = False,
+    out: Annotated[Path | None, typer.Option(help="output directory (default: runs/reproduce-PAPER)")] = None,
+) -> None:
+    """Record, augment, train and evaluate one paper's experiment from nothing into REPORT.md."""
+    if paper != "lstm":
+        raise EvalError(f"dpl reproduce {paper}: not built yet; only lstm (paper 002) is")
+    from train.eval.reproduce import reproduce_lstm
+
+    report = reproduce_lstm(out or Path("runs") / f"reproduce-{paper}{'-quick' if quick else ''}", quick,
+                            say=lambda line: typer.echo(line, err=True))
+    typer.echo(f"wrote {report}")

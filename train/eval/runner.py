@@ -29,17 +29,22 @@ class ControllerRecipe:
     run: Path | None = None
     model: str | None = None
     ensemble: bool = False
+    label: str | None = None  # the controller's name in the tables (default: the baseline's or the model's)
 
     def build(self) -> TrialController:
         if self.baseline is not None:
             from train.eval.baselines import make_baseline
 
-            return make_baseline(self.baseline, self.data)[0]
-        if self.run is None or self.model is None:
+            controller = make_baseline(self.baseline, self.data)[0]
+        elif self.run is None or self.model is None:
             raise EvalError("a controller needs a baseline or a run")
-        from train.eval.policy_controller import PolicyController
+        else:
+            from train.eval.policy_controller import PolicyController
 
-        return PolicyController.from_run(self.run, self.model, self.ensemble)
+            controller = PolicyController.from_run(self.run, self.model, self.ensemble)
+        if self.label is not None:
+            controller.name = self.label
+        return controller
 
 
 _worker: dict[str, object] = {}  # per worker process: its controller and its scenes by task
