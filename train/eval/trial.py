@@ -15,6 +15,7 @@ Trials are independent: each one resets the scene with its own seed.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -94,8 +95,6 @@ class TrialController(Protocol):
 
 def run_trial(scene: Scene, controller: TrialController, spec: TrialSpec) -> TrialResult:
     """Reset `scene` for `spec`, apply its condition, run `controller` to the end and judge it."""
-    import time
-
     started = time.perf_counter()
     condition = condition_for(spec.task, spec.condition)
     position = condition.start or spec.position
