@@ -151,7 +151,7 @@ SPEC = ModelSpec(
     name="qdm", task="stack", config=QDMConfig, required_streams=required_streams, load_samples=load_samples,
     fit_normalization=fit_normalization, build=build, collate=collate, losses=losses,
     make_policy=make_policy, epochs=10_000, batch_size=8, learning_rate=1e-3,
-    quick={"epochs": 300},
+    quick={"epochs": 50},  # about 1 s an epoch at the paper size on 2 idle cores
 )
 
 __all__ = ["SPEC", "QDMPolicy"]
