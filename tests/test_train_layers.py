@@ -56,7 +56,7 @@ def test_spatial_softmax_of_heatmaps_gives_back_their_points():
 def test_softmax_transformation_round_trip_is_within_half_a_bin_over_the_whole_range_edges_included():
     low, high = torch.tensor([-0.45, 0.02, 0.0]), torch.tensor([0.15, 0.40, 1.0])
     transform = SoftmaxTransform(low, high, bins=2000)
-    grid = torch.linspace(0.0, 1.0, 20001)[:, None]  # 10 values per bin, both edges
+    grid = torch.linspace(0.0, 1.0, 2 * 1999 + 1)[:, None]  # every bin centre and every midpoint (the worst case)
     values = low + (high - low) * grid
     decoded = transform.decode(transform.encode(values))
     error_in_bins = ((decoded - values).abs() / transform.bin_width).max().item()

@@ -15,7 +15,7 @@ from train.policy_rollout import policy_rollout
 from train.trainer import TrainOptions, train
 
 REPLAY_STEPS = 45  # 4.5 s at 10 Hz: the approach to the stack and the descent to the first cup
-REPLAY_MEAN_ERROR_MM = 10.0  # measured 4.6 mm (see README); the bound leaves room for other machines
+REPLAY_MEAN_ERROR_MM = 5.0  # measured 0.6 mm (README); the bound leaves room for other machines and seeds
 
 
 @pytest.mark.slow

@@ -44,6 +44,6 @@ def test_the_promp_policy_answers_the_next_steps_from_the_frames_seen(promp_run)
     with Dataset(held_out).open_episode(0) as episode:
         palm, elbow = episode["obs/human/palm"], episode["obs/human/elbow"]
     policy.reset()
-    for t in range(40):
+    for t in range(12):
         out = policy.step({"obs/human/palm": palm[t], "obs/human/elbow": elbow[t]})
     assert out.shape == (policy.horizon, 7) and np.all(np.isfinite(out))

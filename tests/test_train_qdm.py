@@ -95,8 +95,10 @@ def test_two_ddp_processes_match_one_process_up_to_floating_point(stack_data, tm
         assert b == pytest.approx(a, rel=1e-3, abs=1e-5)  # Adam rescales tiny gradient differences
     weights_one = torch.load(tmp_path / "one_cli" / "checkpoint.pt", weights_only=True)["network"]
     weights_two = torch.load(tmp_path / "two" / "checkpoint.pt", weights_only=True)["network"]
+    # Adam's first steps move a weight by about lr (3e-3) whatever its gradient's size, so where a gradient is
+    # near zero, sums in another order can move it differently by a fraction of lr (seen: 2.6e-4)
     for name, tensor in weights_one.items():
-        torch.testing.assert_close(weights_two[name], tensor, rtol=1e-4, atol=1e-5)
+        torch.testing.assert_close(weights_two[name], tensor, rtol=1e-3, atol=1e-3)
 
 
 def _cli_one_process(data: Path, out: Path) -> list[dict[str, float]]:
