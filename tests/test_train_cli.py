@@ -103,3 +103,10 @@ def test_resume_extends_a_finished_run_by_the_epochs_asked_for(capsys, lstm_run,
         (copy / path.name).write_bytes(path.read_bytes())
     assert main(["train", "lstm", "--data", str(data), "--out", str(copy), "--resume", "--epochs", "2"]) == 0
     assert (copy / "metrics.csv").read_text().count("\n") == 3  # header + epochs 1 and 2
+
+
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="a CUDA device is present")
+def test_asking_for_cuda_without_a_gpu_is_one_line(capsys, lstm_run, tmp_path):
+    data, _ = lstm_run
+    _one_line_error(capsys, ["train", "lstm", "--data", str(data), "--out", str(tmp_path / "r"), "--device", "cuda"],
+                    "no CUDA device")

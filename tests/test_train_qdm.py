@@ -121,3 +121,19 @@ def test_one_qdm_step_at_60x45_costs_what_paper_000_reports_within_5_percent():
     assert row.step_flops == pytest.approx(PAPER_FLOPS[(45, 60)], rel=0.05)
     assert row.by_module["encoder"] > 0.9 * row.step_flops  # the CNN is the cost, as the paper's scaling shows
     assert parameter_groups(QDMConfig())["pose_head"] == 50 * 18_000 + 18_000
+
+
+def test_input_noise_changes_the_inputs_reproducibly_per_seed_and_never_in_evaluation(stack_data):
+    from dpl_data.dataset import Dataset
+
+    spec = model_spec("qdm")
+    config = QDMConfig(**SMALL, pose_noise=0.05, image_noise=10.0)
+    samples = spec.load_samples(Dataset(stack_data), config, "train")
+    torch.manual_seed(0)
+    network = spec.build(config, spec.fit_normalization(samples, config))
+    batch = spec.collate(samples, config)
+    clean = spec.losses(network, batch, config, None)["loss"]
+    noisy = spec.losses(network, batch, config, 7)["loss"]
+    assert not torch.equal(clean, noisy)
+    assert torch.equal(noisy, spec.losses(network, batch, config, 7)["loss"])
+    assert torch.equal(clean, spec.losses(network, batch, QDMConfig(**SMALL), 7)["loss"])  # no noise asked: none

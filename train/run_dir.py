@@ -13,7 +13,7 @@ import json
 import os
 import tempfile
 from collections.abc import Mapping
-from datetime import datetime
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,7 @@ RUN_FORMAT = 1
 
 def new_run_path(runs_root: Path, model: str) -> Path:
     """runs/<model>-<UTC timestamp>, with a suffix if that exists already."""
-    stamp = datetime.utcnow().strftime("%Y%m%d-%H%M%S")
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
     path = runs_root / f"{model}-{stamp}"
     suffix = 1
     while path.exists():
