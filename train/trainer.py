@@ -130,8 +130,8 @@ def evaluate(spec: ModelSpec, network: nn.Module, samples: list[Sample], config:
     return {k: v / len(samples) for k, v in sums.items()}
 
 
-def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progress | None = None) -> TrainResult:
-    """Train `spec` with `config` on `options.data` into `options.out` (or continue it with `options.resume`)."""
+def _start_process(spec: ModelSpec, options: TrainOptions) -> tuple[int, int, torch.device]:
+    """(rank, world size, device); joins the process group under torchrun and sets the CPU threads."""
     rank, world = _distributed()
     device = _device(options.device, rank)
     threads = options.threads or spec.cpu_threads
@@ -139,17 +139,60 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
         torch.set_num_threads(threads)
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
-    run = options.out
-    start_epoch, rows, best, checkpoint = 0, [], math.inf, None
-    if options.resume:
+    return rank, world, device
+
+
+def _open_run(spec: ModelSpec, config: Any, run: Path, resume: bool) -> tuple[Any, dict | None, dict | None]:
+    """(config, normalization, checkpoint): the stored ones when resuming, else checks that `run` is free."""
+    if resume:
         stored = read_run(run, spec.name)
-        config = spec.config(**stored["config"])
-        normalization = stored["normalization"]
-        checkpoint = load_checkpoint(run / CHECKPOINT, spec.name)
-    elif run.exists() and any(run.iterdir()):
+        return spec.config(**stored["config"]), stored["normalization"], load_checkpoint(run / CHECKPOINT, spec.name)
+    if run.exists() and any(run.iterdir()):
         if (run / CONFIG).is_file():
             raise RunError(f"{run}: a run exists already; add --resume to continue it or choose another --out")
         raise RunError(f"{run}: exists and is not empty; choose another --out")
+    return config, None, None
+
+
+def _restore(checkpoint: dict, path: Path, network: nn.Module, optimizer: torch.optim.Optimizer,
+             generator: torch.Generator) -> tuple[int, list[dict[str, float]], float]:
+    """Load a checkpoint's states; returns (epoch, metric rows, best score)."""
+    load_network_state(network, checkpoint["network"], path)
+    try:
+        optimizer.load_state_dict(checkpoint["optimizer"])
+        generator.set_state(checkpoint["generator"])
+        return int(checkpoint["epoch"]), list(checkpoint["metrics"]), float(checkpoint["best"])
+    except (KeyError, ValueError, RuntimeError, TypeError) as exc:
+        raise RunError(f"{path}: optimizer, generator or metrics do not fit ({exc.__class__.__name__})") from exc
+
+
+def _train_epoch(spec: ModelSpec, model: nn.Module, optimizer: torch.optim.Optimizer, generator: torch.Generator,
+                 samples: list[Sample], config: Any, options: TrainOptions, device: torch.device, rank: int,
+                 world: int) -> dict[str, float]:
+    """One pass over `samples`; returns the mean per-sample losses (summed over all ranks)."""
+    model.train()
+    sums: dict[str, float] = {}
+    for chunk in _batches(len(samples), options.batch_size, generator, world):
+        noise_seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator))
+        batch = _to(spec.collate([samples[int(i)] for i in chunk[rank::world]], config), device)
+        losses = spec.losses(model, batch, config, noise_seed)
+        optimizer.zero_grad(set_to_none=True)
+        (losses["loss"].sum() * (world / len(chunk))).backward()  # DDP averages over ranks: undo it
+        optimizer.step()
+        for key, value in losses.items():
+            sums[key] = sums.get(key, 0.0) + float(value.detach().sum())
+    if world > 1:
+        totals = torch.tensor(list(sums.values()), dtype=torch.float64)
+        dist.all_reduce(totals)
+        sums = dict(zip(sums, totals.tolist(), strict=True))
+    return {k: v / len(samples) for k, v in sums.items()}
+
+
+def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progress | None = None) -> TrainResult:
+    """Train `spec` with `config` on `options.data` into `options.out` (or continue it with `options.resume`)."""
+    rank, world, device = _start_process(spec, options)
+    run = options.out
+    config, normalization, checkpoint = _open_run(spec, config, run, options.resume)
     if world > 1:
         dist.barrier()  # every rank has looked at the run directory before rank 0 writes into it
     dataset = open_dataset(options.data)
@@ -158,7 +201,7 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
     valid_samples = spec.load_samples(dataset, config, "valid")
     if not train_samples:
         raise TrainError(f"{dataset.root}: no training samples for {spec.name} (split 'train' empty or too short)")
-    if checkpoint is None:
+    if normalization is None:
         normalization = spec.fit_normalization(train_samples, config)
         if rank == 0:
             training = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(options).items()}
@@ -168,14 +211,9 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
     network = spec.build(config, normalization).to(device)
     optimizer = torch.optim.Adam(network.parameters(), lr=options.learning_rate)
     generator = torch.Generator().manual_seed(options.seed)
+    start_epoch, rows, best = 0, [], math.inf
     if checkpoint is not None:
-        load_network_state(network, checkpoint["network"], run / CHECKPOINT)
-        try:
-            optimizer.load_state_dict(checkpoint["optimizer"])
-            generator.set_state(checkpoint["generator"])
-        except (KeyError, ValueError, RuntimeError, TypeError) as exc:
-            raise RunError(f"{run / CHECKPOINT}: optimizer or generator state does not fit ({exc})") from exc
-        start_epoch, rows, best = int(checkpoint["epoch"]), list(checkpoint["metrics"]), float(checkpoint["best"])
+        start_epoch, rows, best = _restore(checkpoint, run / CHECKPOINT, network, optimizer, generator)
         if rank == 0:
             _rewrite_metrics(run / METRICS, rows)
     model = nn.parallel.DistributedDataParallel(network) if world > 1 else network
@@ -190,32 +228,15 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
 
     for epoch in range(start_epoch + 1, options.epochs + 1):
         began = time.perf_counter()
-        model.train()
-        sums: dict[str, float] = {}
-        for chunk in _batches(len(train_samples), options.batch_size, generator, world):
-            noise_seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator))
-            local = [train_samples[int(i)] for i in chunk[rank::world]]
-            batch = _to(spec.collate(local, config), device)
-            losses = spec.losses(model, batch, config, noise_seed)
-            optimizer.zero_grad(set_to_none=True)
-            (losses["loss"].sum() * (world / len(chunk))).backward()
-            optimizer.step()
-            for key, value in losses.items():
-                sums[key] = sums.get(key, 0.0) + float(value.detach().sum())
-        if world > 1:
-            totals = torch.tensor(list(sums.values()), dtype=torch.float64)
-            dist.all_reduce(totals)
-            sums = dict(zip(sums, totals.tolist(), strict=True))
-        row: dict[str, float] = {"epoch": epoch}
-        row.update({f"train_{k}": v / len(train_samples) for k, v in sums.items()})
+        means = _train_epoch(spec, model, optimizer, generator, train_samples, config, options, device, rank, world)
+        row: dict[str, float] = {"epoch": epoch, **{f"train_{k}": v for k, v in means.items()}}
         if valid_samples:
-            row.update({f"valid_{k}": v for k, v in evaluate(spec, network, valid_samples, config,
-                                                             options.batch_size, device).items()})
+            valid = evaluate(spec, network, valid_samples, config, options.batch_size, device)
+            row.update({f"valid_{k}": v for k, v in valid.items()})
         row["seconds"] = time.perf_counter() - began
         rows.append(row)
         score = row.get("valid_loss", row["train_loss"])
-        improved = score < best
-        best = min(best, score)
+        improved, best = score < best, min(best, score)
         if rank == 0:
             _append_metrics(run / METRICS, row)
             if improved:
