@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import h5py
 import numpy as np
 
-from dpl_data.errors import EpisodeFileError, SchemaError
+from dpl_data.errors import DplError, EpisodeFileError, SchemaError
 from dpl_data.input_paths import require_file
 from dpl_data.schema import (
     ATTRIBUTE_TYPES,
@@ -29,6 +31,21 @@ from dpl_data.schema import (
     spec_for,
 )
 
+# What h5py raises when the HDF5 library meets damaged metadata or data (it maps the library's error
+# classes onto these); inside the reader they mean a corrupt file, never a bug of ours (those are DplErrors).
+HDF5_LIBRARY_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError)
+
+
+@contextmanager
+def hdf5_errors_name(path: Path) -> Iterator[None]:
+    """Turn what a damaged file makes h5py raise into one EpisodeFileError naming the file."""
+    try:
+        yield
+    except DplError:
+        raise
+    except HDF5_LIBRARY_ERRORS as exc:
+        raise EpisodeFileError(f"{path}: corrupt HDF5 file ({exc.__class__.__name__}: {exc})") from exc
+
 
 class StreamInfo:
     """What a stream holds, read from the file without loading it.
@@ -39,8 +56,10 @@ class StreamInfo:
     unit (HDF5 attributes, ~30 us each) only when asked, since most readers never need them.
     """
 
-    def __init__(self, name: str, dataset_id: h5py.h5d.DatasetID, shape: tuple[int, ...], dtype: np.dtype) -> None:
+    def __init__(self, name: str, dataset_id: h5py.h5d.DatasetID, shape: tuple[int, ...], dtype: np.dtype,
+                 path: Path | None = None) -> None:
         self.name = name
+        self.path = path  # the episode file, for error messages
         self.frames = int(shape[0])
         self.shape: tuple[int, ...] = tuple(shape[1:])  # per frame
         self.dtype: np.dtype = dtype
@@ -67,15 +86,18 @@ class StreamInfo:
     def names(self) -> list[str]:
         if self._names is None:
             width = self.shape[-1] if self.shape else 1
-            raw = self.dataset.attrs.get("names")
-            self._names = list(decode_attribute(raw)) if raw is not None else spec_for(self.name).default_names(width)
+            with hdf5_errors_name(self.path or Path("?")):
+                raw = self.dataset.attrs.get("names")
+                names = decode_attribute(raw) if raw is not None else spec_for(self.name).default_names(width)
+            self._names = [str(n) for n in names] if isinstance(names, list) else [str(names)]
         return self._names
 
     @property
     def unit(self) -> str:
         if self._unit is None:
-            raw = self.dataset.attrs.get("unit")
-            self._unit = str(decode_attribute(raw)) if raw is not None else spec_for(self.name).unit
+            with hdf5_errors_name(self.path or Path("?")):
+                raw = self.dataset.attrs.get("unit")
+                self._unit = str(decode_attribute(raw)) if raw is not None else spec_for(self.name).unit
         return self._unit
 
     def __repr__(self) -> str:
@@ -85,7 +107,10 @@ class StreamInfo:
 def decode_attribute(value: Any) -> Any:
     """An HDF5 attribute as plain Python: bytes to str, numpy scalars and arrays to Python values."""
     if isinstance(value, bytes):
-        return value.decode()
+        return value.decode()  # UnicodeDecodeError (a ValueError) if not UTF-8
+    if isinstance(value, str):
+        value.encode()  # h5py hands undecodable bytes over as surrogates: refuse them here, not in an exporter
+        return value
     if isinstance(value, np.ndarray):
         return [decode_attribute(v) for v in value.tolist()]
     if isinstance(value, np.generic):
@@ -115,7 +140,8 @@ class Episode:
         """The root attributes, read and checked on first use (12 HDF5 attribute reads cost
         about as much as loading a small episode's data, and a data loader never needs them)."""
         if self._attrs is None:
-            raw = {key: decode_attribute(value) for key, value in self._file.attrs.items()}
+            with hdf5_errors_name(self.path):
+                raw = {key: decode_attribute(value) for key, value in self._file.attrs.items()}
             try:
                 self._attrs = normalize_attributes({k: v for k, v in raw.items() if k in ATTRIBUTE_TYPES})
             except SchemaError as exc:
@@ -144,7 +170,7 @@ class Episode:
         for name, dataset_id in found.items():
             shape, dtype = layouts[name]
             _check_layout(self.path, name, dtype, shape, time_shape[0])
-            streams[name] = StreamInfo(name, dataset_id, shape, dtype)
+            streams[name] = StreamInfo(name, dataset_id, shape, dtype, self.path)
         return streams
 
     def _checked_time(self) -> np.ndarray:
@@ -162,10 +188,8 @@ class Episode:
         return time
 
     def _read(self, name: str) -> np.ndarray:
-        try:
+        with hdf5_errors_name(self.path):
             return self.streams[name].read()
-        except OSError as exc:
-            raise EpisodeFileError(f"{self.path}: {name}: unreadable ({exc})") from exc
 
     # --- access -------------------------------------------------------------------
 
@@ -202,7 +226,8 @@ class Episode:
         """The HDF5 attributes of one stream (names, unit, camera fovy/pos/quat)."""
         if name not in self.streams:
             raise EpisodeFileError(f"{self.path}: no stream {name!r}")
-        return {key: decode_attribute(value) for key, value in self.streams[name].dataset.attrs.items()}
+        with hdf5_errors_name(self.path):
+            return {key: decode_attribute(value) for key, value in self.streams[name].dataset.attrs.items()}
 
     def numeric(self) -> dict[str, np.ndarray]:
         """Every non-image stream, loaded."""
@@ -292,12 +317,13 @@ def read_episode(path: str | os.PathLike[str], *, partial: bool = False) -> Epis
             file = h5py.File(path, "r", libver="latest", swmr=True)
         else:
             file = h5py.File(path, "r")
-    except OSError as exc:
+    except HDF5_LIBRARY_ERRORS as exc:
         reason = "still open for writing (a .partial? run dpl repair)" if "already open" in str(exc) else \
             "not a readable HDF5 file (truncated or corrupt)"
         raise EpisodeFileError(f"{path}: {reason}") from exc
     try:
-        return Episode(path, file)
+        with hdf5_errors_name(path):
+            return Episode(path, file)
     except BaseException:
         file.close()
         raise

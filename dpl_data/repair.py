@@ -18,10 +18,11 @@ import h5py
 import numpy as np
 
 from dpl_data.dataset import EPISODES, Dataset, episode_filename, next_episode_index
-from dpl_data.episode_reader import decode_attribute, frames_the_file_holds
+from dpl_data.episode_reader import HDF5_LIBRARY_ERRORS, decode_attribute, frames_the_file_holds
 from dpl_data.episode_writer import PARTIAL_SUFFIX, EpisodeWriter, final_path
-from dpl_data.errors import DatasetError
+from dpl_data.errors import DatasetError, DplError
 from dpl_data.input_paths import DIRECTORY, path_kind, require_directory
+from dpl_data.killed_writer_file import open_killed_writer_file
 from dpl_data.schema import ATTRIBUTE_TYPES, is_image
 
 SALVAGE_SUFFIX = ".salvage"
@@ -37,15 +38,15 @@ class RepairReport:
 
 
 def _open_partial(path: Path) -> h5py.File | None:
-    """Open a killed writer's file: as SWMR (killed while writing), else as a closed file; None if neither.
+    """Open a killed writer's file: as a closed file, else as SWMR (killed while writing); None if neither.
 
     A writer turns SWMR on before its first frame, so the only dpl partial that
     opens neither way is one killed before any frame: nothing to salvage.
     """
-    for kwargs in ({"swmr": True, "libver": "latest"}, {}):
+    for opener in (lambda: h5py.File(path, "r"), lambda: open_killed_writer_file(path)):
         try:
-            return h5py.File(path, "r", **kwargs)
-        except OSError:
+            return opener()
+        except HDF5_LIBRARY_ERRORS:
             continue
     return None
 
@@ -135,12 +136,15 @@ def repair_dataset(root: str | os.PathLike[str], drop_partial: bool = False) -> 
             partial.name.removesuffix(PARTIAL_SUFFIX) + SALVAGE_SUFFIX)
         os.replace(partial, work)
         target = final if not final.exists() else episodes_dir / episode_filename(next_episode_index(episodes_dir))
-        frames = salvage_partial(work, target)
+        try:
+            frames, why = salvage_partial(work, target), "no complete frames to salvage"
+        except (DplError, *HDF5_LIBRARY_ERRORS) as exc:  # damaged beyond its consistent prefix: drop, say why
+            frames, why = 0, f"unreadable ({exc.__class__.__name__}: {str(exc)[:120]})"
         work.unlink()
         if frames:
             report.salvaged.append((label, str(target.relative_to(root)), frames))
         else:
-            report.dropped.append((label, "no complete frames to salvage"))
+            report.dropped.append((label, why))
     dataset = Dataset.rebuild(root)
     report.episodes = len(dataset.manifest["episodes"])
     return report

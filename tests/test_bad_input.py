@@ -10,6 +10,7 @@ import shutil
 import struct
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -441,3 +442,45 @@ def test_deeply_nested_json_in_an_mcap_is_refused(tmp_path, capsys, synthetic_da
         bad = rewrite_mcap(good, tmp_path / "bad.mcap",
                            message=lambda topic, data: NESTED.encode() if topic == "/time" else data)
     assert_refused_in(tmp_path, capsys, ["convert", bad, "--to", "hdf5", "--out", tmp_path / "back"], match="bad.mcap")
+
+
+def damaged_metadata(src: Path, dst: Path) -> Path:
+    """A copy of `src` with one byte of the last object header (a dataset's) changed: its checksum fails."""
+    data = bytearray(src.read_bytes())
+    header = data.rindex(b"OHDR")
+    data[header + 8] ^= 0xFF
+    dst.write_bytes(bytes(data))
+    return dst
+
+
+def test_damaged_hdf5_metadata_is_one_line_for_every_reader(tmp_path, capsys, synthetic_dataset):
+    """What h5py raises on damaged metadata (RuntimeError, KeyError, ...) is a corrupt file, not a bug."""
+    bad = damaged_metadata(synthetic_dataset.root / "episodes" / "episode_000000.h5", tmp_path / "damaged.h5")
+    for args in (["info", bad], ["view", bad, "--out", tmp_path / "x.png"],
+                 ["convert", bad, "--to", "mcap", "--out", tmp_path / "m"],
+                 ["convert", bad, "--to", "robomimic", "--out", tmp_path / "r.hdf5"]):
+        assert_refused_in(tmp_path, capsys, args, match="damaged.h5")
+
+
+def test_repair_drops_a_damaged_partial_at_once(tmp_path, capsys, synthetic_dataset):
+    """A SWMR reader retries each failed metadata checksum (100 times, backing off): repair reads once."""
+    import subprocess as sp
+
+    partial = synthetic_dataset.root / "episodes" / ".episode_000003.h5.partial"
+    writer_code = textwrap.dedent("""
+        import os, signal, sys
+        import numpy as np
+        from dpl_data.episode_writer import EpisodeWriter
+        writer = EpisodeWriter(sys.argv[1], {"task": "towel", "rate_hz": 10.0}, block_frames=4)
+        for i in range(8):
+            writer.append({"obs/joints": np.float32([i, 1])}, time=0.1 * i)
+        os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    killed = tmp_path / "episode_000003.h5"
+    sp.run([sys.executable, "-c", writer_code, str(killed)])
+    damaged_metadata(tmp_path / ".episode_000003.h5.partial", partial)
+    started = time.perf_counter()
+    code, err = run_cli(capsys, ["repair", synthetic_dataset.root])
+    assert code == 0, err
+    assert time.perf_counter() - started < 10.0
+    assert not partial.exists() and len(Dataset(synthetic_dataset.root).episodes) == 3
