@@ -48,8 +48,9 @@ MAX_PENDING_FRAMES = 256  # frames held while waiting for a slow topic; more mea
 _EPISODE_STEM = re.compile(r"^episode_(\d{6,})$")
 # What the mcap package, its decompressors and protobuf raise on damaged input.
 # (RecursionError: JSON nested deeper than Python's stack, a RuntimeError subclass, listed for the reader.)
+# (OverflowError, MemoryError: a damaged record length the reader tries to read.)
 _CORRUPT = (McapError, EOFError, struct.error, ValueError, KeyError, IndexError, TypeError,
-            zstandard.ZstdError, DecodeError, RuntimeError, RecursionError)
+            zstandard.ZstdError, DecodeError, RuntimeError, RecursionError, OverflowError, MemoryError)
 _EXPECTED_SCHEMA = {"time": "dpl.Time", "joints": "foxglove.JointStates", "image": "foxglove.CompressedImage",
                     "vector": "dpl.Vector"}
 
@@ -220,7 +221,10 @@ def _value(path: Path, entry: StreamEntry, message: Any, frame: int) -> Any:
     if entry.kind == "image":
         return _decode_image(path, entry, message, frame)
     if entry.kind == "joints":
-        return [joint.position for joint in message.joints]
+        try:
+            return [joint.position for joint in message.joints]
+        except AttributeError as exc:  # a schema named foxglove.JointStates that lacks the fields
+            raise ConversionError(f"{where}: not a JointStates message ({exc})") from exc
     key = "time" if entry.kind == "time" else "values"
     if not isinstance(message, dict) or key not in message:
         raise ConversionError(f"{where}: JSON message without {key!r}")

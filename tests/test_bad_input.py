@@ -403,7 +403,8 @@ def test_a_dataset_without_write_permission_is_refused(tmp_path, capsys, synthet
             assert_refused_in(tmp_path, capsys, args, match="locked")
 
 
-def rewrite_mcap(src: Path, dst: Path, metadata=lambda name, m: m, message=lambda topic, data: data) -> Path:
+def rewrite_mcap(src: Path, dst: Path, metadata=lambda name, m: m, message=lambda topic, data: data,
+                 schema=lambda name, data: data) -> Path:
     """Copy an MCAP record by record, letting `metadata` and `message` change what is copied."""
     from mcap.reader import make_reader
     from mcap.writer import CompressionType, Writer
@@ -415,7 +416,8 @@ def rewrite_mcap(src: Path, dst: Path, metadata=lambda name, m: m, message=lambd
         writer.start()
         for m in reader.iter_metadata():
             writer.add_metadata(m.name, metadata(m.name, dict(m.metadata)))
-        schemas = {sid: writer.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()}
+        schemas = {sid: writer.register_schema(s.name, s.encoding, schema(s.name, s.data))
+                   for sid, s in summary.schemas.items()}
         channels = {cid: writer.register_channel(c.topic, c.message_encoding, schemas[c.schema_id], c.metadata)
                     for cid, c in summary.channels.items()}
         for _, channel, msg in reader.iter_messages(log_time_order=False):
@@ -484,3 +486,13 @@ def test_repair_drops_a_damaged_partial_at_once(tmp_path, capsys, synthetic_data
     assert code == 0, err
     assert time.perf_counter() - started < 10.0
     assert not partial.exists() and len(Dataset(synthetic_dataset.root).episodes) == 3
+
+
+def test_a_joint_schema_without_its_fields_is_refused(tmp_path, capsys, synthetic_dataset):
+    """A schema that is called foxglove.JointStates but defines other fields (here a renamed `position`)."""
+    code, err = run_cli(capsys, ["convert", synthetic_dataset.root, "--to", "mcap", "--out", tmp_path / "mcap"])
+    assert code == 0, err
+    good = sorted((tmp_path / "mcap").glob("*.mcap"))[0]
+    bad = rewrite_mcap(good, tmp_path / "bad.mcap", schema=lambda name, data: data.replace(b"position", b"posiIion"))
+    assert_refused_in(tmp_path, capsys, ["convert", bad, "--to", "hdf5", "--out", tmp_path / "back"],
+                      match="not a JointStates message")
