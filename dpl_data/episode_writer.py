@@ -374,9 +374,13 @@ class EpisodeWriter:
             os.link(self.partial, self.path)  # fails rather than overwrite a finished episode
         except FileExistsError as exc:
             raise EpisodeFileError(f"{self.path}: appeared while writing; partial kept at {self.partial}") from exc
-        os.unlink(self.partial)
-        fsync_path(self.path.parent)
-        # The episode is committed from here on: a failure to record it elsewhere must not report it lost.
+        # The episode is committed from here on (the link is the commit): nothing after it may report it lost.
+        try:
+            os.unlink(self.partial)  # left behind, repair sees it is the same file as the episode and drops it
+            fsync_path(self.path.parent)
+        except OSError as exc:
+            warnings.warn(f"{self.path}: finished, but tidying up after the rename failed ({exc})", DplWarning,
+                          stacklevel=2)
         if self._on_finish is not None:
             try:
                 self._on_finish(self.path)
