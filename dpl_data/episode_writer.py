@@ -38,6 +38,8 @@ PARTIAL_SUFFIX = ".partial"
 # object readable by the 1.10 tools users have (h5dump, HDFView, MATLAB): with "latest" the HDF5 2.0
 # inside h5py encodes the bool attributes in a datatype version that 1.10 and 1.12 cannot read.
 HDF5_LIBVER = ("v110", "v110")
+# Files written without SWMR (exports, windows) may start from the oldest format, capped the same way.
+HDF5_LIBVER_NO_SWMR = ("earliest", HDF5_LIBVER[1])
 # Default block size: about 4 MiB of frames (fewer, larger HDF5 writes), 16 to 256 frames.
 BLOCK_BYTES = 4 * 2**20
 BLOCK_FRAMES_RANGE = (16, 256)

@@ -32,7 +32,7 @@ import h5py
 import numpy as np
 
 from dpl_data.episode_reader import Episode, read_episode
-from dpl_data.episode_writer import HDF5_LIBVER, fsync_path
+from dpl_data.episode_writer import HDF5_LIBVER_NO_SWMR, fsync_path
 from dpl_data.errors import ConversionError
 from dpl_data.schema import camera_of, is_image
 
@@ -48,8 +48,6 @@ ARM_ACTIONS = ("action/joints", "action/ee_pos")  # the first one present is the
 GRIPPER_ACTION = "action/gripper"
 IMAGE_BLOCK_FRAMES = 64  # frames copied at once: bounds memory for long image streams
 IMAGE_COMPRESSION = "gzip"  # what robomimic's own dataset scripts use; readable everywhere
-# No SWMR here, so the oldest format will do; capped at 1.10 like the episodes (readable by HDF5 1.10 tools).
-HDF5_LIBVER_RANGE = ("earliest", HDF5_LIBVER[1])
 
 
 @dataclass(frozen=True)
@@ -171,7 +169,7 @@ def export_robomimic(
         raise ConversionError(f"{out.parent}: no such directory")
     partial = out.with_name("." + out.name + ".partial")
     try:
-        handle = h5py.File(partial, "w-", libver=HDF5_LIBVER_RANGE)
+        handle = h5py.File(partial, "w-", libver=HDF5_LIBVER_NO_SWMR)
     except (OSError, FileExistsError) as exc:
         raise ConversionError(f"{partial}: cannot create (another export running?)") from exc
     try:

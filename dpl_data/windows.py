@@ -29,6 +29,7 @@ import h5py
 import numpy as np
 
 from dpl_data.dataset import Dataset
+from dpl_data.episode_writer import HDF5_LIBVER_NO_SWMR
 from dpl_data.errors import DatasetError, DplError
 from dpl_data.normalization import MinMax, ranges_from_json, ranges_to_json
 from dpl_data.schema import is_image
@@ -163,7 +164,7 @@ def write_windows(windows: Windows, path: str | os.PathLike[str], *, meta: Mappi
         raise WindowError(f"{path.parent}: no such directory")
     tmp = path.with_name(f".{path.name}.tmp")
     try:
-        with h5py.File(tmp, "w") as f:
+        with h5py.File(tmp, "w", libver=HDF5_LIBVER_NO_SWMR) as f:
             f.attrs["dpl_windows"] = WINDOWS_FORMAT
             f.attrs["meta"] = json.dumps(dict(meta or {}))
             f.attrs["normalization"] = json.dumps(ranges_to_json(normalization or {}))

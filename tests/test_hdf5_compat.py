@@ -43,11 +43,18 @@ def _repaired(dataset: Dataset, tmp_path: Path) -> Path:
     return dataset.root / file
 
 
+def _segment_windows(dataset: Dataset, tmp_path: Path) -> Path:
+    from dpl_data.segment import segment_to_file
+
+    return segment_to_file(dataset, tmp_path / "windows.h5", ["obs/joints"], ["obs/joints"], nx=5).out
+
+
 FILE_KINDS: dict[str, Callable[[Dataset, Path], Path]] = {
     "episode": _episode,
     "converted from MCAP": _from_mcap,
     "robomimic export": _robomimic,
     "salvaged by repair": _repaired,
+    "segment windows": _segment_windows,
 }
 
 
@@ -58,7 +65,7 @@ def test_h5dump_1_10_reads_the_header_of_every_file_kind(kind, synthetic_dataset
     path = FILE_KINDS[kind](synthetic_dataset, tmp_path)
     result = subprocess.run([h5dump, "-H", str(path)], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0 and "error" not in result.stderr.lower(), result.stderr
-    assert 'ATTRIBUTE "success"' in result.stdout or kind == "robomimic export"
+    assert 'ATTRIBUTE "success"' in result.stdout or kind in ("robomimic export", "segment windows")
     assert "DATASET" in result.stdout
 
 
