@@ -19,6 +19,7 @@ from train.models import model_spec
 from train.models.ssarnn import SSARNNConfig, StochasticSARNN, disparity_losses, gaussian_nll, ssarnn_losses
 from train.policy import load_policy
 from train.ssarnn_cli import TABLE_I, resolve_table_row
+from train.ssarnn_pictures import point_distance
 from train.trainer import TrainOptions, train
 
 SMALL = {"channels": (4, 8), "point_hidden": 16, "joint_hidden": 16, "union_hidden": 8}  # the structure, smaller
@@ -38,7 +39,7 @@ def _config(model: int, **extra) -> SSARNNConfig:
 
 def _train(data: Path, out: Path, config: SSARNNConfig, epochs: int, lr: float = 3e-3) -> list[dict[str, float]]:
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=2, learning_rate=lr, seed=0,
-                           checkpoint_every=epochs, device="cpu")
+                           checkpoint_every=epochs, device="cpu", threads=1)
     return train(model_spec("ssarnn"), config, options).rows
 
 
@@ -175,6 +176,17 @@ def test_overfit_on_one_episode_reaches_a_small_joint_error(towel_data, tmp_path
         losses["loss"].sum().backward()
         optimizer.step()
     assert float(spec.losses(network, batch, config, None)["joint_error"]) < 0.05
+
+
+def test_point_distance_is_zero_for_the_same_scene_points_and_measured_across_the_window() -> None:
+    """Table IV's distance: a point at column 30 of the left image (window column 7) and column 7 of the right
+    one are the same point; moving the right one 4 columns away gives 4/40 of the window."""
+    left = np.array([[[30 / 63, 0.5]] * 5])
+    right = np.array([[[7 / 63, 0.5]] * 5])
+    starts = np.array([23, 0])
+    assert point_distance(left, right, starts, 41, 64)[0] == pytest.approx(0.0, abs=1e-9)
+    right[..., 0] += 4 / 63
+    assert point_distance(left, right, starts, 41, 64)[0] == pytest.approx(4 / 40)
 
 
 def test_ssarnn_losses_report_every_term(towel_data) -> None:

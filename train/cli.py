@@ -65,6 +65,9 @@ def run_training(model: str, config_values: dict[str, Any], data: Path | None, e
         raise TrainError(f"--epochs and --checkpoint-every must be >= 1, got {epochs} and {checkpoint_every}")
     if out is None:
         out = latest_run(runs_root(), model) if resume else new_run_path(runs_root(), model)
+    if quick:  # a model's --quick may also shrink its config and raise its learning rate (ssarnn does)
+        config_values = {**config_values, **spec.quick.get("config", {})}
+        lr = lr or spec.quick.get("learning_rate")
     config = spec.config(**config_values)
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=batch_size or spec.batch_size,
                            learning_rate=lr or spec.learning_rate, seed=seed, checkpoint_every=checkpoint_every,

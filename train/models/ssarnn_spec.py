@@ -191,7 +191,8 @@ SPEC = ModelSpec(
     name="ssarnn", task="towel", config=SSARNNConfig, required_streams=required_streams, load_samples=load_samples,
     fit_normalization=fit_normalization, build=build, collate=collate, losses=losses, make_policy=make_policy,
     epochs=4000, batch_size=7, learning_rate=1e-4,  # paper 001, Sec. IV-B
-    quick={"epochs": 30},
+    # --quick: 5 epochs of a half-width CNN at lr 1e-3
+    quick={"epochs": 5, "config": {"channels": (8, 16)}, "learning_rate": 1e-3},
 )
 
 __all__ = ["SPEC", "SSARNNPolicy"]
