@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,7 +17,7 @@ from dpl_data.dataset import Dataset
 from tests.train_datasets import record_dataset
 from train.errors import TrainError
 from train.models import model_spec
-from train.models.ssarnn import SSARNNConfig, StochasticSARNN, disparity_losses, gaussian_nll, ssarnn_losses
+from train.models.ssarnn import SSARNNConfig, StochasticSARNN, disparity_losses, gaussian_nll
 from train.policy import load_policy
 from train.ssarnn_cli import TABLE_I, resolve_table_row
 from train.ssarnn_pictures import point_distance
@@ -127,7 +128,7 @@ def test_overlap_comes_from_the_manifest_else_the_paper(towel_data, tmp_path) ->
     samples = spec.load_samples(dataset, _config(6), "train")
     assert spec.fit_normalization(samples, _config(6))["stereo"]["overlap_px"] == 41  # no calibration: paper 001
     copy = tmp_path / "towel"
-    subprocess.run(["cp", "-r", str(towel_data), str(copy)], check=True)
+    shutil.copytree(towel_data, copy)
     Dataset(copy).update(stereo={"overlap_px": 38})
     normalization = spec.fit_normalization(spec.load_samples(Dataset(copy), _config(6), "train"), _config(6))
     assert normalization["stereo"] == {"overlap_px": 38, "source": "dataset.json stereo.overlap_px"}
@@ -198,4 +199,5 @@ def test_ssarnn_losses_report_every_term(towel_data) -> None:
     assert set(losses) == {"loss", "image", "points", "joints", "disparity", "joint_error"}
     total = (0.1 * losses["image"] + 0.1 * losses["points"] + losses["joints"] + losses["disparity"])
     assert torch.allclose(losses["loss"], total)
-    assert ssarnn_losses is not None and json.dumps(config.__dict__)
+    assert json.loads(json.dumps(config.__dict__))["channels"] == [4, 8]  # config.json round trip
+    assert SSARNNConfig(**json.loads(json.dumps(config.__dict__))).channels == (4, 8)
