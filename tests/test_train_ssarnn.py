@@ -201,3 +201,18 @@ def test_ssarnn_losses_report_every_term(towel_data) -> None:
     assert torch.allclose(losses["loss"], total)
     assert json.loads(json.dumps(config.__dict__))["channels"] == [4, 8]  # config.json round trip
     assert SSARNNConfig(**json.loads(json.dumps(config.__dict__))).channels == (4, 8)
+
+
+def test_quick_trains_a_half_width_cnn_at_a_higher_learning_rate(towel_data, tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from train.cli import app
+
+    out = tmp_path / "quick"
+    result = CliRunner().invoke(app, ["ssarnn", "--data", str(towel_data), "--quick", "--epochs", "1",
+                                      "--out", str(out), "--threads", "1", "--model", "5"])
+    assert result.exit_code == 0, result.output
+    stored = json.loads((out / "config.json").read_text())
+    assert stored["config"]["channels"] == [8, 16] and stored["training"]["learning_rate"] == 1e-3
+    assert (stored["config"]["camera"], stored["config"]["variance"], stored["config"]["disparity"]) == (
+        "stereo", False, True)
