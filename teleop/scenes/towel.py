@@ -27,8 +27,8 @@ or `"E_to_A"` (or `to=` a label or value), with `start_s` and `duration_s`.
 The stereo head (left/right, 64 x 64) has a 12 cm baseline along the head's
 horizontal axis; both cameras share the head's pitch and each is turned outward
 about the head's own vertical axis (not the world's), so the rows of the two
-images stay level with each other: a towel vertex lies at most about half a pixel
-apart vertically in the two images (what remains is the keystone of the toe-out),
+images stay level with each other: a towel vertex lies on average 0.35 px apart
+vertically in the two images over A-E (what remains is the keystone of the toe-out),
 and about 41 of 64 columns overlap at the towel, as in paper 001, Sec. III-F.
 tests/test_towel_stereo.py measures both on the projected cloth vertices.
 """
