@@ -65,6 +65,9 @@ def run_training(model: str, config_values: dict[str, Any], data: Path | None, e
         raise TrainError(f"--epochs and --checkpoint-every must be >= 1, got {epochs} and {checkpoint_every}")
     if out is None:
         out = latest_run(runs_root(), model) if resume else new_run_path(runs_root(), model)
+    if quick:  # a model's --quick may also shrink its config and raise its learning rate (ssarnn does)
+        config_values = {**config_values, **spec.quick.get("config", {})}
+        lr = lr or spec.quick.get("learning_rate")
     config = spec.config(**config_values)
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=batch_size or spec.batch_size,
                            learning_rate=lr or spec.learning_rate, seed=seed, checkpoint_every=checkpoint_every,
@@ -154,3 +157,6 @@ def promp(data: DataOpt = None, out: OutOpt = None,
     run = train_promp(data, out or new_run_path(runs_root(), "promp"),
                       PrompConfig(weights_per_dim=weights, samples=samples))
     typer.echo(f"{run}: fitted; {(run / 'metrics.csv').read_text().splitlines()[-1]}")
+
+
+import train.ssarnn_cli  # noqa: E402, F401  registers `ssarnn` (its own module: Table I and its loss weights)

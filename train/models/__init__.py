@@ -14,6 +14,7 @@ _REGISTRY = {
     "qdm": "train.models.qdm_spec:SPEC",
     "lstm": "train.models.lstm_spec:SPEC",
     "promp": "train.baselines.promp:SPEC",
+    "ssarnn": "train.models.ssarnn_spec:SPEC",
 }
 MODELS: tuple[str, ...] = tuple(_REGISTRY)
 
