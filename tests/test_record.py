@@ -163,7 +163,7 @@ def partial_with_frames(episodes: Path) -> bool:
     return bool(partials) and partials[0].stat().st_size > 20_000
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_sigterm_or_ctrl_c_discards_the_episode_in_progress_and_keeps_the_finished_ones(tmp_path: Path,
                                                                                        sig: signal.Signals) -> None:
     root = tmp_path / "ds"

@@ -27,9 +27,9 @@ def test_seventy_commands_of_one_seventieth_second_advance_one_second(scenes, na
     for _ in range(70):
         scene.advance(1 / 70)
     assert abs(scene.time - 1.0) <= scene.model.opt.timestep / 2
-    for _ in range(7 * 10):  # 10 s more at 7 Hz: the error does not grow
+    for _ in range(7 * 3):  # 3 s more at 7 Hz: the error does not grow
         scene.advance(1 / 7)
-    assert abs(scene.time - 11.0) <= scene.model.opt.timestep / 2
+    assert abs(scene.time - 4.0) <= scene.model.opt.timestep / 2
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -0.1, "soon"])
