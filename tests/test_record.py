@@ -264,3 +264,18 @@ def test_a_recording_with_other_streams_is_refused_before_its_episode_file_exist
     with pytest.raises(RecorderError, match=r"other streams .*obs/images/scene"):
         record(with_images, make_device("script"), scene=handover)
     assert tree_hashes(root) == before
+
+
+def test_the_reset_time_pauses_between_episodes_with_the_viewer_live(tmp_path: Path, handover) -> None:
+    shown: list[str] = []
+
+    class CountingViewer:
+        def show(self, obs, hud):
+            shown.append(hud.state)
+            return []
+
+    config = RecordConfig(task="handover", dataset_dir=tmp_path / "ds", episodes=2, episode_time_s=0.04,
+                          reset_time_s=0.4, images=False)
+    report = record(config, make_device("script"), scene=handover, viewer=CountingViewer())
+    assert len(report.saved) == 2 and report.wall_s >= 0.4
+    assert shown.count("saved") >= 10  # the pause keeps drawing at the 50 Hz tick, not once
