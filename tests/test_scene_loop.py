@@ -182,3 +182,17 @@ def test_expert_rollout_yields_the_first_observation_and_one_after_each_step(sce
     for obs, frame in zip(observations, frames, strict=False):
         np.testing.assert_array_equal(obs["obs/joints"], frame.obs["obs/joints"])
     assert abs(scene.time - 5 / 50) < 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["towel", "handover"])
+def test_towel_and_handover_experts_succeed_with_70_hz_commands(scenes, name: str) -> None:
+    scene = scenes[name]
+    successes = 0
+    for seed in range(3):
+        for position in scene.training_positions:
+            for _ in expert_episode(scene, position, seed, rate_hz=70):
+                pass
+            successes += scene.success()
+    print(f"{name} expert, 70 Hz commands: {successes}/9")
+    assert successes == 9
