@@ -7,6 +7,7 @@ callback. The viewer and the live stream are imported only when asked for.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 from pathlib import Path
@@ -49,8 +50,9 @@ def resolve_auto() -> tuple[str, str]:
 
 
 def _optional(module: str, what: str) -> Any:
+    """Import a collaborator module only when asked for; its absence is one line."""
     try:
-        return __import__(module, fromlist=["_"])
+        return importlib.import_module(module)
     except ImportError as exc:
         raise DplError(f"{what} needs {module}, which is not installed here ({exc}); run without it") from exc
 
@@ -98,7 +100,7 @@ def record_command(
 
     err = Console(stderr=True, highlight=False)
     scene = make_scene(task)
-    viewer = stream = None
+    chosen = viewer = stream = None
     try:
         preflight(config, scene)  # bad options end here, in one line, before anything is written or said
         if device == "auto":
@@ -123,7 +125,7 @@ def record_command(
 
             report = record(config, chosen, scene=scene, viewer=viewer, live=stream, progress=progress)
     finally:
-        for part in (viewer, stream):
+        for part in (viewer, stream, chosen):  # a device's close is safe twice (the recorder closes it too)
             if part is not None:
                 part.close()
         scene.close()
