@@ -17,18 +17,13 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from dpl_data.data_root import data_root
 from dpl_data.errors import DplError
 from teleop.recorder import RecordConfig, Status, positions_from_text, record
 from teleop.recording_target import RecorderError, preflight
 
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
-DATA_ENV = "DPL_DATA"
 TASKS = ("towel", "stack", "handover")
-
-
-def data_root() -> Path:
-    """Where datasets live: $DPL_DATA, else ./data."""
-    return Path(os.environ.get(DATA_ENV) or "data")
 
 
 def has_display() -> bool:
