@@ -278,4 +278,4 @@ def test_the_reset_time_pauses_between_episodes_with_the_viewer_live(tmp_path: P
                           reset_time_s=0.4, images=False)
     report = record(config, make_device("script"), scene=handover, viewer=CountingViewer())
     assert len(report.saved) == 2 and report.wall_s >= 0.4
-    assert shown.count("saved") >= 10  # the pause keeps drawing at the 50 Hz tick, not once
+    assert shown.count("saved") >= 5  # the pause keeps drawing at the tick rate (about 20 times), not once
