@@ -1,0 +1,96 @@
+"""From "right, forward, up" on the screen to an end-effector target in the world.
+
+A person pushing a key or a stick means a direction in the picture they look
+at, not a world axis: the stack's head camera looks along -X, so "right" is +Y;
+the towel's head looks along +X, so "right" is -Y. `ViewFrame` takes those
+directions from the scene's first recorded camera (its image x axis made level,
+its viewing direction made level, and world up), and `EeTarget` integrates a
+velocity given in them into a target position that starts where the hand is.
+
+The stack's hand lives in the Y-Z plane (x is ignored by its IK), so its frame
+locks world x: forward and back do nothing there, right and up stay exact.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from teleop.devices.device import DeviceError
+
+LOCKED_WORLD_AXES: dict[str, tuple[int, ...]] = {"stack": (0,)}  # scene -> world axes its ee command ignores
+_UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class ViewFrame:
+    """World unit vectors (3,) of the screen's right, forward (into the picture) and up."""
+
+    right: np.ndarray
+    forward: np.ndarray
+    up: np.ndarray
+    locked: tuple[int, ...] = ()
+
+    def to_world(self, velocity: np.ndarray) -> np.ndarray:
+        """(right, forward, up) components (3,) -> a world vector (3,) with the locked axes zeroed."""
+        world = velocity[0] * self.right + velocity[1] * self.forward + velocity[2] * self.up
+        world[list(self.locked)] = 0.0
+        return world
+
+
+def _level(vector: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    flat = np.array([vector[0], vector[1], 0.0])
+    norm = np.linalg.norm(flat)
+    return flat / norm if norm > 1e-6 else fallback
+
+
+def view_frame(scene: object) -> ViewFrame:
+    """The frame of the scene's first recorded camera (call after `reset`: it reads the camera's pose)."""
+    cameras = getattr(scene, "cameras", {})
+    if not cameras:
+        raise DeviceError(f"{getattr(scene, 'name', 'scene')}: has no camera to steer by")
+    model, data = scene.model, scene.data  # type: ignore[attr-defined]
+    camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, next(iter(cameras)))
+    mujoco.mj_kinematics(model, data)  # cam_xmat is only filled by a forward pass
+    axes = data.cam_xmat[camera].reshape(3, 3)  # columns: image right, image up, backwards
+    forward = _level(-axes[:, 2], np.array([1.0, 0.0, 0.0]))
+    right = _level(axes[:, 0], np.cross(forward, _UP))
+    locked = LOCKED_WORLD_AXES.get(getattr(scene, "name", ""), ())
+    if locked:  # keep in-plane motion exact: drop the locked components and renormalise
+        right = right.copy()
+        right[list(locked)] = 0.0
+        right = right / np.linalg.norm(right) if np.linalg.norm(right) > 1e-6 else right
+    return ViewFrame(right, forward, _UP.copy(), locked)
+
+
+class EeTarget:
+    """An end-effector target [m] moved by velocities; it stays within `max_lead_m` of the hand.
+
+    The leash keeps a target pushed past the arm's reach (or into the table) from
+    running away, so letting go stops the hand where it is.
+    """
+
+    def __init__(self, frame: ViewFrame, max_lead_m: float) -> None:
+        self.frame = frame
+        self.max_lead_m = float(max_lead_m)
+        self.position = np.zeros(3)
+
+    def start(self, obs: Mapping[str, np.ndarray]) -> None:
+        """Begin at the measured hand position `obs/ee_pos` (3,) [m]."""
+        self.position = np.asarray(obs["obs/ee_pos"], dtype=np.float64).reshape(3).copy()
+
+    def step(self, velocity: np.ndarray, dt: float, hand: np.ndarray | None = None) -> np.ndarray:
+        """Move by `velocity` (right, forward, up) [m/s] for `dt` [s]; returns the new target (3,) [m]."""
+        self.position = self.position + self.frame.to_world(np.asarray(velocity, dtype=np.float64)) * dt
+        if hand is not None:
+            hand = np.asarray(hand, dtype=np.float64).reshape(3)
+            lead = self.position - hand
+            for axis in self.frame.locked:
+                lead[axis] = 0.0
+            distance = float(np.linalg.norm(lead))
+            if distance > self.max_lead_m:
+                self.position = self.position - lead * (1.0 - self.max_lead_m / distance)
+        return self.position.copy()
