@@ -47,7 +47,10 @@ def _receive(ws, subscriptions: dict[int, str], wanted: set[str], timeout_s: flo
     got: dict[str, bytes] = {}
     deadline = time.monotonic() + timeout_s
     while wanted - set(got) and time.monotonic() < deadline:
-        message = ws.recv(timeout=deadline - time.monotonic())
+        try:
+            message = ws.recv(timeout=max(deadline - time.monotonic(), 0.0))
+        except TimeoutError:
+            break
         if isinstance(message, bytes) and message[0] == MESSAGE_DATA:
             subscription, _log_time_ns = struct.unpack_from("<IQ", message, 1)
             got[subscriptions[subscription]] = message[13:]
