@@ -6,9 +6,11 @@
 
 The cameras are drawn with nearest-neighbour scaling, so a person sees the very
 pixels the model will train on (65 x 40 for the stack). The overview is an MJCF
-camera named "overview" (every scene has one) rendered at `OVERVIEW_HW`; it is
-re-rendered at most `OVERVIEW_MAX_HZ` times a second of wall time, because it
-costs more than the recorded cameras. `show` returns the session keys (space,
+camera named "overview" (every scene has one) rendered at `OVERVIEW_HW`. It
+costs more than the recorded cameras, so it is re-rendered at most
+`OVERVIEW_MAX_HZ` times a second, and only once a second while one render takes
+more than half the interval between `show` calls (the recorder's tick): a 50 Hz
+session then misses at most one deadline a second for it. `show` returns the session keys (space,
 right arrow or n, left arrow or r, Esc or q) from the shared event pump.
 
 Under `SDL_VIDEODRIVER=dummy` pygame draws into an off-screen surface, so
@@ -33,8 +35,9 @@ from teleop.devices.device import DeviceError, Event
 from teleop.devices.pygame_events import pygame, shared_pump, start_video
 
 OVERVIEW_CAMERA = "overview"
-OVERVIEW_HW = (360, 480)  # (H, W) px
-OVERVIEW_MAX_HZ = 15.0
+OVERVIEW_HW = (270, 360)  # (H, W) px; software GL pays per pixel, and this is for glancing at
+OVERVIEW_MAX_HZ = 5.0  # re-renders per second of wall time at most
+OVERVIEW_SLOW_GAP_S = 1.0  # ... and one per second while a render costs over half a tick
 HUD_HEIGHT_PX = 112
 MARGIN_PX = 8
 BACKGROUND = (24, 26, 30)
@@ -107,15 +110,16 @@ class Viewer:
         self._renderer: mujoco.Renderer | None = None
         self._overview_surface: pygame.Surface | None = None
         self._overview_at = -np.inf
+        self._overview_cost_s = 0.0  # the last overview render [s]
+        self._tick_s = np.inf  # smoothed interval between show() calls [s]
+        self._last_show = -np.inf
 
     # --- drawing ------------------------------------------------------------------
 
-    def _render_overview(self) -> pygame.Surface | None:
+    def render_overview(self) -> np.ndarray:
+        """The overview camera now, RGB uint8 (H, W, 3) at OVERVIEW_HW (always renders)."""
         if self.overview is None:
-            return None
-        now = time.monotonic()
-        if self._overview_surface is not None and now - self._overview_at < 1.0 / OVERVIEW_MAX_HZ:
-            return self._overview_surface
+            raise ViewerError(f"{self.scene.name}: this viewer has no overview camera")
         if self._renderer is None:
             model = self.scene.model
             model.vis.global_.offheight = max(model.vis.global_.offheight, OVERVIEW_HW[0])
@@ -123,8 +127,19 @@ class Viewer:
             self._renderer = mujoco.Renderer(model, *OVERVIEW_HW)
             self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         self._renderer.update_scene(self.scene.data, camera=self.overview)
-        self._overview_surface = _surface(self._renderer.render(), 1)
-        self._overview_at = now
+        return self._renderer.render()
+
+    def _overview_panel(self) -> pygame.Surface | None:
+        """The overview, re-rendered only as often as the module docstring says."""
+        if self.overview is None:
+            return None
+        now = time.monotonic()
+        slow = self._overview_cost_s > 0.5 * self._tick_s
+        gap = OVERVIEW_SLOW_GAP_S if slow else 1.0 / OVERVIEW_MAX_HZ
+        if self._overview_surface is None or now - self._overview_at >= gap:
+            self._overview_surface = _surface(self.render_overview(), 1)
+            self._overview_at = now
+            self._overview_cost_s = time.monotonic() - now
         return self._overview_surface
 
     def _draw_hud(self, hud: Hud, top: int) -> None:
@@ -141,6 +156,10 @@ class Viewer:
 
     def show(self, obs: Mapping[str, np.ndarray], hud: Hud) -> list[Event]:
         """Draw this frame (a camera missing from `obs` keeps its last image); returns the session keys."""
+        now = time.monotonic()
+        interval = now - self._last_show
+        self._tick_s = interval if not np.isfinite(self._tick_s) else 0.8 * self._tick_s + 0.2 * interval
+        self._last_show = now
         self.window.fill(BACKGROUND)
         x = MARGIN_PX
         for camera, (width, height) in zip(self.cameras, self._panel_sizes, strict=True):
@@ -157,7 +176,7 @@ class Viewer:
             x += width + MARGIN_PX
         cameras_h = max((h for _, h in self._panel_sizes), default=0)
         self._draw_hud(hud, MARGIN_PX + cameras_h + MARGIN_PX)
-        overview = self._render_overview()
+        overview = self._overview_panel()
         if overview is not None:
             left = self.size[0] - MARGIN_PX - OVERVIEW_HW[1]
             self.window.blit(overview, (left, MARGIN_PX))
