@@ -9,7 +9,7 @@ from dpl_data.errors import SceneError
 from teleop.scenes import Command, make_scene
 from teleop.scenes.handover import HANDOVER_TOLERANCE_M, HandoverScene
 from teleop.scenes.handover_expert import HOLD_S
-from teleop.scenes.rollout import expert_rollout
+from teleop.scenes.rollout import expert_episode
 
 
 @pytest.fixture(scope="module")
@@ -21,8 +21,8 @@ def scene() -> HandoverScene:
 def run_expert(scene: HandoverScene, position: str | float, seed: int, speed: float | None = None,
                images: bool = False, steps: int | None = None, on_step=None) -> np.ndarray:
     """The standard episode loop; returns the measured joints (T, 7)."""
-    return np.array([obs["obs/joints"] for obs in expert_rollout(
-        scene, position, seed, images=images, steps=steps, on_step=on_step, speed=speed)])
+    return np.array([frame.obs["obs/joints"] for frame in expert_episode(
+        scene, position, seed, images=images, frames=steps, on_step=on_step, speed=speed)])
 
 
 def test_scene_declares_baxter_arm_three_tasks_and_50_hz(scene: HandoverScene) -> None:
@@ -221,6 +221,7 @@ def test_expert_succeeds_in_95_percent_of_trials_across_speeds(scene: HandoverSc
     for seed, speed in enumerate(speeds):
         run_expert(scene, position, seed=100 + seed, speed=float(speed))
         outcomes.append(scene.success())
+    print(f"handover expert, task {position}: {sum(outcomes)}/{len(outcomes)}")
     assert np.mean(outcomes) >= 0.95, f"task {position}: {np.mean(outcomes):.2f}"
 
 
@@ -240,4 +241,5 @@ def test_expert_follows_a_mid_reach_retarget_in_90_percent_of_trials(scene: Hand
 
         run_expert(scene, start, seed=200 + seed, speed=float(speed), on_step=retarget)
         outcomes.append(scene.success())
+    print(f"handover expert, retarget {start} -> {new}: {sum(outcomes)}/{len(outcomes)}")
     assert np.mean(outcomes) >= 0.90, f"{start} -> {new}: {np.mean(outcomes):.2f}"
