@@ -43,6 +43,15 @@ def resolve_auto() -> str:
     return devices_resolve_auto()
 
 
+def device_options(device: str, **given: Any) -> dict[str, Any]:
+    """The options given on the command line that `device` takes; one that it does not take is an error."""
+    takes = {"keyboard": ("mapping",), "joystick": ("mapping",), "leader": ("port", "calibration")}.get(device, ())
+    for option, value in given.items():
+        if value is not None and option not in takes:
+            raise DplError(f"--{option} is not an option of --device {device}")
+    return {option: value for option, value in given.items() if value is not None}
+
+
 def _optional(module: str, what: str) -> Any:
     try:
         return __import__(module, fromlist=["_"])
@@ -69,6 +78,9 @@ def record_command(
     realtime: Annotated[bool, typer.Option(help="pace a script at wall-clock rate too")] = False,
     live: Annotated[bool, typer.Option(help="stream cameras and joints to Foxglove while recording")] = False,
     port: Annotated[str | None, typer.Option(help="the leader arm's serial port")] = None,
+    mapping: Annotated[Path | None, typer.Option(help="keyboard or joystick mapping file (TOML; see README)")] = None,
+    calibration: Annotated[Path | None, typer.Option(help="the leader arm's calibration file (default "
+                                                          "./leader_calibration.json)")] = None,
 ) -> None:
     """Record demonstrations into a dataset (appends to an existing one of the same task and rate)."""
     from teleop.devices import make_device
@@ -88,7 +100,7 @@ def record_command(
         if device == "auto":
             device = resolve_auto()
             err.print(f"device auto: {device}")
-        chosen = make_device(device, **({"port": port} if port else {}))
+        chosen = make_device(device, **device_options(device, port=port, mapping=mapping, calibration=calibration))
         if not headless and not has_display():
             err.print("no display: recording headless")
             headless = True
