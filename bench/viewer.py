@@ -1,6 +1,6 @@
 """What the viewer and the live stream add to one recorded frame, against the frame itself, in the same run.
 
-A session of `--frames` ticks paced at the task's rate (sleeping to each
+A session of `--seconds` paced at the task's rate (sleeping to each
 deadline, as an interactive recording does), each tick: the keyboard's `read`,
 command, advance one period, observe with images (the reference "tick"), the
 viewer's `show` (the overview re-rendered as the viewer decides), and the live
@@ -10,7 +10,7 @@ worst frame, one overview render on its own, the ratio of the whole frame to the
 reference tick, and the share of the period the additions take. Goal: viewer +
 live + keyboard within half the period at the task's rate, on average.
 
-Usage: python bench/viewer.py [--scenes towel,stack,handover] [--frames 40]
+Usage: python bench/viewer.py [--scenes towel,stack,handover] [--seconds 3]
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def subscribed_client(live: LiveStream, ws) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", default=",".join(SCENES))
-    parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument("--seconds", type=float, default=3.0, help="session length per scene [s]")
     args = parser.parse_args()
     missed = []
     print(f"{'scene':<9}{'rate':>6}{'tick':>8}{'keys':>7}{'viewer':>8}{'worst':>8}{'overview':>10}{'live':>7}"
@@ -95,7 +95,7 @@ def main() -> int:
             times = paced_session({"keys": keys, "tick": tick,
                                    "viewer": lambda frame=frame, viewer=viewer: viewer.show(frame["obs"], HUD),
                                    "live": lambda frame=frame, live=live: live.publish(frame["obs"], 0.0)},
-                                  rate, args.frames)
+                                  rate, max(2, int(round(args.seconds * rate))))
         start = time.perf_counter()
         viewer.render_overview()
         overview_ms = 1e3 * (time.perf_counter() - start)
