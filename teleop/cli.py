@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from dpl_data.errors import DplError
+from teleop.devices.auto import choose_device, display_available
 from teleop.recorder import RecordConfig, RecorderError, Status, positions_from_text, preflight, record
 
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
@@ -27,20 +28,6 @@ TASKS = ("towel", "stack", "handover")
 def data_root() -> Path:
     """Where datasets live: $DPL_DATA, else ./data."""
     return Path(os.environ.get(DATA_ENV) or "data")
-
-
-def has_display() -> bool:
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def resolve_auto() -> str:
-    """The device `auto` stands for. REPLACE with teleop.devices.auto.resolve_auto once that module lands:
-    this stand-in knows no joystick, so it picks the keyboard with a display and the script without."""
-    try:
-        from teleop.devices.auto import resolve_auto as devices_resolve_auto
-    except ImportError:
-        return "keyboard" if has_display() else "script"
-    return devices_resolve_auto()
 
 
 def device_options(device: str, **given: Any) -> dict[str, Any]:
@@ -98,10 +85,11 @@ def record_command(
     try:
         preflight(config, scene)  # bad options end here, in one line, before anything is written or said
         if device == "auto":
-            device = resolve_auto()
-            err.print(f"device auto: {device}")
+            choice = choose_device()
+            device = choice.device
+            err.print(f"device auto: {device} ({choice.reason})")
         chosen = make_device(device, **device_options(device, port=port, mapping=mapping, calibration=calibration))
-        if not headless and not has_display():
+        if not headless and not display_available():
             err.print("no display: recording headless")
             headless = True
         if not headless:

@@ -148,3 +148,32 @@ def test_leader_session_records_the_follower_copying_the_leader(tmp_path: Path):
     expected = [np.pi / 4, np.pi / 2, -np.pi / 4]  # the calibrated leader pose (see test_leader)
     assert commanded.shape == (15, 3) and np.allclose(commanded, expected, atol=1e-6)
     assert measured[-1].tolist() == pytest.approx(expected, abs=0.02)
+
+
+def test_dpl_record_auto_picks_the_script_with_no_pad_and_no_display(tmp_path: Path, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    code = dpl_main(["record", "--task", "stack", "--episodes", "1", "--episode-time", "0.3",
+                     "--out", str(tmp_path / "ds")])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "device auto: script (no joystick and no display, so the scripted expert)" in err
+
+
+def test_dpl_record_auto_picks_a_connected_pad_and_records_with_it(tmp_path: Path, capsys):
+    flush_events()
+    pad = VirtualJoystick()
+    try:
+        pad.button(7, True)  # Start
+        pad.axis(4, -1.0)    # right stick up: the hand rises
+        code = dpl_main(["record", "--task", "stack", "--episodes", "1", "--episode-time", "0.5", "--headless",
+                         "--out", str(tmp_path / "ds")])
+    finally:
+        pad.detach()
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "device auto: joystick ('Virtual Joystick' is connected)" in err
+    dataset = Dataset(tmp_path / "ds")
+    episode = _episode(dataset.episode_path(dataset.episodes[0]))
+    assert episode["device"] == "joystick"
+    assert np.diff(episode["action/ee_pos"][:, 2]).tolist() == pytest.approx([0.015] * 4, abs=1e-5)

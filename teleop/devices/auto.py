@@ -43,9 +43,9 @@ def choose_device(env: Mapping[str, str] | None = None) -> AutoChoice:
     """The device `--device auto` means here and now, with the reason."""
     pads = connected_joysticks()
     if pads:
-        return AutoChoice("joystick", f"joystick {pads[0]!r} connected")
+        return AutoChoice("joystick", f"{pads[0]!r} is connected")
     if display_available(env):
-        return AutoChoice("keyboard", "no joystick; a display is there, so the keyboard")
+        return AutoChoice("keyboard", "no joystick, and a display for its window")
     return AutoChoice("script", "no joystick and no display, so the scripted expert")
 
 
