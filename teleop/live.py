@@ -73,6 +73,8 @@ class LiveStream:
             raise LiveStreamError(f"cannot serve Foxglove on {self.host}:{self.port} ({error})") from None
         self.port = int(self._server.port)
         for stream, spec in sorted(streams.items()):
+            if topic_for(stream) == TIME_TOPIC:
+                continue  # the frame time has its own channel below (publish's `t`)
             metadata = {"dpl_stream": stream, "unit": str(spec.get("unit", "")),
                         "names": json.dumps([str(n) for n in spec.get("names", [])])}
             if is_image(stream):

@@ -6,6 +6,7 @@ import base64
 import json
 import struct
 import time
+from contextlib import ExitStack
 
 import cv2
 import numpy as np
@@ -113,3 +114,34 @@ def test_a_taken_port_is_one_error(frame):
 def test_publish_before_start_is_refused():
     with pytest.raises(LiveStreamError, match="start"):
         LiveStream(port=0).publish({}, 0.0)
+
+
+def test_a_recording_session_streams_its_frames_to_a_client(tmp_path):
+    from teleop.devices import make_device
+    from teleop.recorder import RecordConfig, record
+
+    live = LiveStream(port=0)
+    client: dict = {}
+
+    with ExitStack() as closing:
+        def progress(status) -> None:  # the recorder's callback: a viewer joins once the stream is up
+            if status.state == "recording" and status.frame == 1 and "ws" not in client:
+                ws = closing.enter_context(connect(live.url, subprotocols=SUBPROTOCOLS, open_timeout=5,
+                                                   close_timeout=1))
+                ws.recv(timeout=5)
+                channels = {c["topic"]: c for c in json.loads(ws.recv(timeout=5))["channels"]}
+                ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                    {"id": 0, "channelId": channels["/action/ee_pos"]["id"]},
+                    {"id": 1, "channelId": channels["/camera/head"]["id"]}]}))
+                client.update(ws=ws, channels=channels)
+
+        closing.callback(live.close)  # runs first: the server goes, so the client's close is quick
+        config = RecordConfig(task="stack", dataset_dir=tmp_path / "stack", episodes=1, positions=("C",),
+                              episode_time_s=1.0, realtime=True)
+        report = record(config, make_device("script"), live=live, progress=progress)
+        got = _receive(client["ws"], {0: "/action/ee_pos", 1: "/camera/head"}, {"/action/ee_pos", "/camera/head"})
+    assert len(report.saved) == 1
+    assert {"/obs/joints", "/camera/head", "/action/joints", "/time"} <= set(client["channels"])
+    assert client["channels"]["/time"]["schemaName"] == "dpl.Time"  # the recorder's "time" spec is not a vector
+    assert len(json.loads(got["/action/ee_pos"])["values"]) == 3
+    assert _decoder(client["channels"]["/camera/head"]).FromString(got["/camera/head"]).format == "jpeg"
