@@ -129,11 +129,12 @@ def test_a_recording_session_streams_its_frames_to_a_client(tmp_path):
                 ws = closing.enter_context(connect(live.url, subprotocols=SUBPROTOCOLS, open_timeout=5,
                                                    close_timeout=1))
                 ws.recv(timeout=5)
-                channels = {c["topic"]: c for c in json.loads(ws.recv(timeout=5))["channels"]}
+                advertised = json.loads(ws.recv(timeout=5))["channels"]
+                channels = {c["topic"]: c for c in advertised}
                 ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                     {"id": 0, "channelId": channels["/action/ee_pos"]["id"]},
                     {"id": 1, "channelId": channels["/camera/head"]["id"]}]}))
-                client.update(ws=ws, channels=channels)
+                client.update(ws=ws, channels=channels, topics=[c["topic"] for c in advertised])
 
         closing.callback(live.close)  # runs first: the server goes, so the client's close is quick
         config = RecordConfig(task="stack", dataset_dir=tmp_path / "stack", episodes=1, positions=("C",),
@@ -142,6 +143,8 @@ def test_a_recording_session_streams_its_frames_to_a_client(tmp_path):
         got = _receive(client["ws"], {0: "/action/ee_pos", 1: "/camera/head"}, {"/action/ee_pos", "/camera/head"})
     assert len(report.saved) == 1
     assert {"/obs/joints", "/camera/head", "/action/joints", "/time"} <= set(client["channels"])
-    assert client["channels"]["/time"]["schemaName"] == "dpl.Time"  # the recorder's "time" spec is not a vector
+    # one channel per topic: the recorder's "time" spec does not become a second /time
+    assert len(client["topics"]) == len(set(client["topics"]))
+    assert client["channels"]["/time"]["schemaName"] == "dpl.Time"
     assert len(json.loads(got["/action/ee_pos"])["values"]) == 3
     assert _decoder(client["channels"]["/camera/head"]).FromString(got["/camera/head"]).format == "jpeg"
