@@ -58,9 +58,13 @@ class KeyboardDevice(Device):
         self._scene = scene
         self._dt = 1.0 / float(rate_hz)
         self._subscription = shared_pump().subscribe()
-        if pygame.display.get_surface() is None:
-            pygame.display.set_mode(FOCUS_WINDOW_SIZE)
-            pygame.display.set_caption("dpl keyboard: keys go to this window")
+        if pygame.display.get_surface() is None:  # no viewer: a small window of our own to receive keys
+            window = pygame.display.set_mode(FOCUS_WINDOW_SIZE)
+            pygame.display.set_caption("dpl keyboard")
+            pygame.font.init()
+            text = pygame.font.Font(None, 22).render("keys go to this window: space starts", True, (230, 230, 230))
+            window.blit(text, (10, 12))
+            pygame.display.flip()
 
     def begin_episode(self, obs: Mapping[str, np.ndarray]) -> None:
         self._target = EeTarget(view_frame(self._scene), self.max_lead_m)
