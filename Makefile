@@ -52,6 +52,7 @@ test-slow: system-libs $(STAMP)
 bench: system-libs $(STAMP)
 	$(BIN)/python bench/io.py
 	$(BIN)/python bench/scenes.py
+	$(BIN)/python bench/viewer.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

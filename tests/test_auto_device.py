@@ -30,3 +30,11 @@ def test_without_a_joystick_a_display_means_the_keyboard_and_none_means_the_scri
 def test_sdl_dummy_video_counts_as_no_display():
     assert not display_available({"DISPLAY": ":0", "SDL_VIDEODRIVER": "dummy"})
     assert display_available({"DISPLAY": ":0", "SDL_VIDEODRIVER": "x11"})
+
+
+def test_make_device_auto_builds_what_auto_resolves_to(monkeypatch):
+    from teleop.devices import make_device
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert make_device("auto").name == "script"

@@ -140,3 +140,24 @@ def test_bad_mapping_file_is_one_error_naming_the_file_and_key(tmp_path: Path, t
 def test_missing_mapping_file_is_a_device_error(tmp_path: Path):
     with pytest.raises(DeviceError, match="mapping file not found"):
         KeyboardDevice(mapping=tmp_path / "nope.toml")
+
+
+def test_handover_hand_keeps_its_baton_and_moves_right_on_screen():
+    flush_events()
+    scene = make_scene("handover")
+    with make_device("keyboard") as device:
+        device.connect(scene, 50.0)
+        obs = scene.reset("1", 0)
+        device.begin_episode(obs)
+        start = obs["obs/ee_pos"].copy()
+        post_key(pygame.K_d)
+        obs, commands = drive(scene, device, obs, 25, 50.0)
+        post_key(pygame.K_d, down=False)
+        obs, _ = drive(scene, device, obs, 15, 50.0)
+        right = view_frame(scene).right
+    scene.close()
+    assert all(c.gripper == 1.0 for c in commands)  # it starts holding the baton and keeps holding it
+    assert obs["obs/gripper"][0] > 0.5
+    moved = obs["obs/ee_pos"] - start
+    assert float(moved @ right) == pytest.approx(0.05, abs=0.01)  # 0.5 s at 0.10 m/s
+    assert np.linalg.norm(moved - (moved @ right) * right) < 0.015

@@ -22,7 +22,11 @@ DEVICE_NAMES: tuple[str, ...] = ("auto", *_MODULES)
 
 
 def make_device(name: str, **options: Any) -> Device:
-    """Build device `name` with its options (a mapping file, a port, ...)."""
+    """Build device `name` with its options (a mapping file, a port, ...); "auto" resolves first (auto.py)."""
+    if name == "auto":
+        from teleop.devices.auto import resolve_auto
+
+        name = resolve_auto()
     loaders = {key: (lambda module=module: importlib.import_module(module)) for key, module in _MODULES.items()}
     return registered(name, loaders)(**options)
 

@@ -15,11 +15,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from teleop.devices.device import DeviceError
+
+if TYPE_CHECKING:
+    from teleop.scenes.scene import Scene
 
 LOCKED_WORLD_AXES: dict[str, tuple[int, ...]] = {"stack": (0,)}  # scene -> world axes its ee command ignores
 _UP = np.array([0.0, 0.0, 1.0])
@@ -47,18 +51,17 @@ def _level(vector: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     return flat / norm if norm > 1e-6 else fallback
 
 
-def view_frame(scene: object) -> ViewFrame:
+def view_frame(scene: Scene) -> ViewFrame:
     """The frame of the scene's first recorded camera (call after `reset`: it reads the camera's pose)."""
-    cameras = getattr(scene, "cameras", {})
-    if not cameras:
-        raise DeviceError(f"{getattr(scene, 'name', 'scene')}: has no camera to steer by")
-    model, data = scene.model, scene.data  # type: ignore[attr-defined]
-    camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, next(iter(cameras)))
+    if not scene.cameras:
+        raise DeviceError(f"{scene.name}: has no camera to steer by")
+    model, data = scene.model, scene.data
+    camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, next(iter(scene.cameras)))
     mujoco.mj_kinematics(model, data)  # cam_xmat is only filled by a forward pass
     axes = data.cam_xmat[camera].reshape(3, 3)  # columns: image right, image up, backwards
     forward = _level(-axes[:, 2], np.array([1.0, 0.0, 0.0]))
     right = _level(axes[:, 0], np.cross(forward, _UP))
-    locked = LOCKED_WORLD_AXES.get(getattr(scene, "name", ""), ())
+    locked = LOCKED_WORLD_AXES.get(scene.name, ())
     if locked:  # keep in-plane motion exact: drop the locked components and renormalise
         right = right.copy()
         right[list(locked)] = 0.0
