@@ -154,3 +154,23 @@ def test_mapping_binding_one_button_twice_is_refused(tmp_path: Path):
     mapping.write_text("[session]\nstart = 0\n")
     with pytest.raises(DeviceError, match=r"twice\.toml: .* one button to two actions"):
         JoystickDevice(mapping=mapping)
+
+
+def test_without_a_display_the_pad_still_gets_events_and_the_keyboard_says_why_not():
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "from teleop.devices import DeviceError\n"
+        "from teleop.devices.pygame_events import pygame, start_video\n"
+        "try:\n    start_video()\nexcept DeviceError as error:\n    print('refused:', error)\n"
+        "start_video(without_display=True)\n"
+        "print('driver:', pygame.display.get_driver())\n"
+    )
+    env = {key: value for key, value in os.environ.items() if key not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["SDL_VIDEODRIVER"] = "x11"  # no X server to talk to: display init fails as on a server
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "refused: pygame has no video device" in done.stdout and "need a display" in done.stdout
+    assert "driver: dummy" in done.stdout

@@ -72,7 +72,7 @@ class JoystickDevice(Device):
     def connect(self, scene: Scene, rate_hz: float) -> None:
         self._scene = scene
         self._dt = 1.0 / float(rate_hz)
-        self._subscription = shared_pump().subscribe()
+        self._subscription = shared_pump().subscribe(without_display=True)
         pygame.joystick.init()
         count = pygame.joystick.get_count()
         if self.index >= count:

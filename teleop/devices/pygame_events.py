@@ -18,6 +18,8 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+# A pad keeps working while the terminal, not our window, has the focus (SDL drops its events otherwise).
+os.environ.setdefault("SDL_JOYSTICK_ALLOW_BACKGROUND_EVENTS", "1")
 
 import pygame  # noqa: E402
 
@@ -57,9 +59,9 @@ class EventPump:
         self._subscriptions: list[Subscription] = []
         self._session: list[Event] = []
 
-    def subscribe(self) -> Subscription:
-        """A new reader of every raw event from now on."""
-        start_video()
+    def subscribe(self, without_display: bool = False) -> Subscription:
+        """A new reader of every raw event from now on; `without_display`: see `start_video`."""
+        start_video(without_display)
         subscription = Subscription(self)
         self._subscriptions.append(subscription)
         return subscription
@@ -100,15 +102,23 @@ def shared_pump() -> EventPump:
     return _PUMP
 
 
-def start_video() -> None:
-    """Initialise pygame's video subsystem, which carries the event queue; DeviceError if there is none."""
+def start_video(without_display: bool = False) -> None:
+    """Initialise pygame's video subsystem, which carries the event queue; DeviceError if there is none.
+
+    without_display: fall back to SDL's dummy video driver where no display opens
+    (a joystick on a machine reached over SSH still sends its events; a keyboard
+    needs a real window and does not ask for this).
+    """
     if pygame.display.get_init():
         return
     try:
         pygame.display.init()
     except pygame.error as error:
-        raise DeviceError(f"pygame has no video device ({error}); set SDL_VIDEODRIVER=dummy to run "
-                          "without a display, or use --device script") from None
+        if not without_display:
+            raise DeviceError(f"pygame has no video device ({error}); the keyboard and the viewer need a "
+                              "display (use --headless with --device joystick or script)") from None
+        os.environ["SDL_VIDEODRIVER"] = "dummy"
+        pygame.display.init()
 
 
 __all__ = ["SESSION_KEYS", "EventPump", "Subscription", "pygame", "shared_pump", "start_video"]
