@@ -26,6 +26,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -33,6 +34,9 @@ import numpy as np
 from dpl_data.errors import DplError
 from teleop.devices.device import DeviceError, Event
 from teleop.devices.pygame_events import pygame, shared_pump, start_video
+
+if TYPE_CHECKING:
+    from teleop.scenes.scene import Scene
 
 OVERVIEW_CAMERA = "overview"
 OVERVIEW_HW = (270, 360)  # (H, W) px; software GL pays per pixel, and this is for glancing at
@@ -76,11 +80,11 @@ def _surface(image: np.ndarray, scale: int) -> pygame.Surface:
 class Viewer:
     """A pygame window for a recording session; see the module docstring."""
 
-    def __init__(self, scene: object, cameras: Sequence[str], scale: int = 4, overview: str | None = None) -> None:
+    def __init__(self, scene: Scene, cameras: Sequence[str], scale: int = 4, overview: str | None = None) -> None:
         if not isinstance(scale, int) or not 1 <= scale <= 16:
             raise ViewerError(f"viewer scale must be a whole number 1..16, got {scale!r}")
         self.scene, self.cameras, self.scale = scene, list(cameras), scale
-        known = getattr(scene, "cameras", {})
+        known = scene.cameras
         for camera in self.cameras:
             if camera not in known:
                 raise ViewerError(f"{scene.name}: no recorded camera {camera!r}; cameras: {', '.join(known)}")
