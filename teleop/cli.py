@@ -17,8 +17,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from dpl_data.errors import DplError
-from teleop.devices.auto import choose_device, display_available
-from teleop.recorder import RecordConfig, RecorderError, Status, positions_from_text, preflight, record
+from teleop.recorder import RecordConfig, Status, positions_from_text, record
+from teleop.recording_target import RecorderError, preflight
 
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
 DATA_ENV = "DPL_DATA"
@@ -30,13 +30,22 @@ def data_root() -> Path:
     return Path(os.environ.get(DATA_ENV) or "data")
 
 
-def device_options(device: str, **given: Any) -> dict[str, Any]:
-    """The options given on the command line that `device` takes; one that it does not take is an error."""
-    takes = {"keyboard": ("mapping",), "joystick": ("mapping",), "leader": ("port", "calibration")}.get(device, ())
-    for option, value in given.items():
-        if value is not None and option not in takes:
-            raise DplError(f"--{option} is not an option of --device {device}")
-    return {option: value for option, value in given.items() if value is not None}
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def resolve_auto() -> tuple[str, str]:
+    """The device `auto` stands for here, and why. REPLACE with teleop.devices.auto once that module lands
+    (it is tried first): this stand-in knows no joystick, so it picks the keyboard with a display and the
+    script without."""
+    try:
+        from teleop.devices.auto import choose_device
+    except ImportError:
+        if has_display():
+            return "keyboard", "a display is there"
+        return "script", "no display"
+    choice = choose_device()
+    return choice.device, choice.reason
 
 
 def _optional(module: str, what: str) -> Any:
@@ -44,6 +53,17 @@ def _optional(module: str, what: str) -> Any:
         return __import__(module, fromlist=["_"])
     except ImportError as exc:
         raise DplError(f"{what} needs {module}, which is not installed here ({exc}); run without it") from exc
+
+
+def _build_device(name: str, **options: Any) -> Any:
+    """The device with the options given on the command line; one it does not take is refused in one line."""
+    from teleop.devices import make_device
+
+    given = {key: value for key, value in options.items() if value is not None}
+    try:
+        return make_device(name, **given)
+    except TypeError as exc:  # an option the device's constructor does not take
+        raise RecorderError(f"the {name} device takes none of {', '.join('--' + k for k in given)} ({exc})") from exc
 
 
 @app.command()
@@ -65,13 +85,10 @@ def record_command(
     realtime: Annotated[bool, typer.Option(help="pace a script at wall-clock rate too")] = False,
     live: Annotated[bool, typer.Option(help="stream cameras and joints to Foxglove while recording")] = False,
     port: Annotated[str | None, typer.Option(help="the leader arm's serial port")] = None,
-    mapping: Annotated[Path | None, typer.Option(help="keyboard or joystick mapping file (TOML; see README)")] = None,
-    calibration: Annotated[Path | None, typer.Option(help="the leader arm's calibration file (default "
-                                                          "./leader_calibration.json)")] = None,
+    mapping: Annotated[Path | None, typer.Option(help="keyboard or joystick mapping file (TOML)")] = None,
+    calibration: Annotated[Path | None, typer.Option(help="the leader arm's calibration file (JSON)")] = None,
 ) -> None:
     """Record demonstrations into a dataset (appends to an existing one of the same task and rate)."""
-    from teleop.devices import make_device
-
     if task not in TASKS:
         raise RecorderError(f"unknown task {task!r}; tasks: {', '.join(TASKS)}")
     config = RecordConfig(task=task, dataset_dir=out or data_root() / task, episodes=episodes,
@@ -85,11 +102,10 @@ def record_command(
     try:
         preflight(config, scene)  # bad options end here, in one line, before anything is written or said
         if device == "auto":
-            choice = choose_device()
-            device = choice.device
-            err.print(f"device auto: {device} ({choice.reason})")
-        chosen = make_device(device, **device_options(device, port=port, mapping=mapping, calibration=calibration))
-        if not headless and not display_available():
+            device, reason = resolve_auto()
+            err.print(f"device auto: {device} ({reason})")
+        chosen = _build_device(device, port=port, mapping=mapping, calibration=calibration)
+        if not headless and not has_display():
             err.print("no display: recording headless")
             headless = True
         if not headless:

@@ -163,16 +163,18 @@ def partial_with_frames(episodes: Path) -> bool:
     return bool(partials) and partials[0].stat().st_size > 20_000
 
 
-def test_sigterm_discards_the_episode_in_progress_and_keeps_the_finished_ones(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_or_ctrl_c_discards_the_episode_in_progress_and_keeps_the_finished_ones(tmp_path: Path,
+                                                                                       sig: signal.Signals) -> None:
     root = tmp_path / "ds"
     child = run_dpl("record", "--task", "handover", "--episodes", "5", "--episode-time", "0.8", "--realtime",
                     "--out", str(root))
     wait_for(lambda: (root / "episodes" / "episode_000000.h5").exists()
              and bool(list((root / "episodes").glob(".*.h5.partial"))))
-    child.send_signal(signal.SIGTERM)
+    child.send_signal(sig)
     out, err = child.communicate(timeout=30)
     assert child.returncode == 0, err
-    assert "stopped by SIGTERM: the episode in progress was discarded" in out
+    assert f"stopped by {sig.name}: the episode in progress was discarded" in out
     assert "missed deadlines" in out  # the real-time report
     assert not list((root / "episodes").glob(".*partial"))
     dataset = Dataset(root)
@@ -206,6 +208,7 @@ def test_sigkill_leaves_one_partial_that_repair_salvages_then_recording_appends(
     again = run_dpl("record", "--task", "handover", "--episodes", "1", "--episode-time", "0.2", env_extra=env)
     out, err = again.communicate(timeout=60)
     assert again.returncode == 0, err
+    assert "device auto: script" in err and "no display: recording headless" in err  # no display, no joystick
     assert len(Dataset(root).episodes) == 3 and tree_hashes(root / "episodes" / "episode_000000.h5") == first
 
 
@@ -250,3 +253,14 @@ def test_dpl_record_with_the_script_writes_three_successful_episodes(tmp_path: P
     dataset = Dataset(root)
     assert len(dataset.episodes) == 3 and all(entry["success"] for entry in dataset.episodes)
     assert {"action/joints", "action/ee_pos", "action/gripper"} <= set(dataset.manifest["streams"])
+
+
+def test_a_recording_with_other_streams_is_refused_before_its_episode_file_exists(tmp_path: Path, handover) -> None:
+    root = tmp_path / "ds"
+    config = RecordConfig(task="handover", dataset_dir=root, episodes=1, episode_time_s=0.1, images=False)
+    record(config, make_device("script"), scene=handover)
+    before = tree_hashes(root)
+    with_images = RecordConfig(task="handover", dataset_dir=root, episodes=1, episode_time_s=0.1, images=True)
+    with pytest.raises(RecorderError, match=r"other streams .*obs/images/scene"):
+        record(with_images, make_device("script"), scene=handover)
+    assert tree_hashes(root) == before

@@ -121,7 +121,7 @@ def test_dpl_record_with_the_keyboard_and_a_user_mapping(tmp_path: Path, monkeyp
 def test_dpl_record_refuses_a_mapping_for_the_script(tmp_path: Path, capsys):
     code = dpl_main(["record", "--task", "stack", "--device", "script", "--mapping", "x.toml",
                      "--out", str(tmp_path / "ds")])
-    assert code == 2 and "--mapping is not an option of --device script" in capsys.readouterr().err
+    assert code == 2 and "the script device takes none of --mapping" in capsys.readouterr().err
     assert not (tmp_path / "ds").exists()
 
 
