@@ -198,3 +198,15 @@ def test_bad_calibration_file_is_one_error_naming_file_and_key(tmp_path: Path, e
 def test_missing_calibration_points_at_calibrate_leader(tmp_path: Path):
     with pytest.raises(DeviceError, match="run `dpl calibrate-leader --port PORT`"):
         make_device("leader", calibration=tmp_path / "none.json")
+
+
+def test_a_baud_rate_the_sdk_cannot_set_is_a_one_line_error(sim):
+    with pytest.raises(DeviceError, match=r"cannot open Dynamixel port .* at 1234 bit/s"):
+        DynamixelBus(sim.port, [1], baudrate=1234).open()
+
+
+def test_calibration_refuses_a_gripper_that_did_not_move(sim):
+    poses = iter([{1: 2048, 2: 2048, 3: 2048, 4: 1500}, {1: 3072, 2: 1024, 3: 3072, 4: 1520}])
+    with DynamixelBus(sim.port, [1, 2, 3, 4]) as bus:
+        with pytest.raises(DeviceError, match=r"gripper \(id 4\) moved 20 ticks between open and closed"):
+            calibrate(bus, "stack", STACK_JOINTS, lambda text: sim.set_positions(next(poses)))
