@@ -174,3 +174,17 @@ def test_without_a_display_the_pad_still_gets_events_and_the_keyboard_says_why_n
     assert done.returncode == 0, done.stderr
     assert "refused: pygame has no video device" in done.stdout and "need a display" in done.stdout
     assert "driver: dummy" in done.stdout
+
+
+def test_unplugging_the_pad_mid_session_is_a_device_error(pad, stack):
+    flush_events()
+    second = VirtualJoystick()
+    joystick = JoystickDevice(index=second.device_index)
+    joystick.connect(stack, RATE_HZ)
+    obs = stack.reset("C", 0)
+    joystick.begin_episode(obs)
+    assert joystick.read(obs) is not None
+    second.detach()
+    with pytest.raises(DeviceError, match="was disconnected"):
+        joystick.read(obs)
+    joystick.close()

@@ -109,3 +109,8 @@ def test_unknown_camera_or_overview_is_refused(stack):
         Viewer(stack, ["left"])
     with pytest.raises(ViewerError, match="no camera 'sky' for the overview"):
         Viewer(stack, ["head"], overview="sky")
+
+
+def test_closing_the_window_stops_the_session(stack, viewer):
+    pygame.event.post(pygame.event.Event(pygame.QUIT))
+    assert viewer.show(stack.reset("C", 0), HUD) == [Event.STOP]
