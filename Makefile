@@ -54,6 +54,10 @@ bench: system-libs $(STAMP)
 	$(BIN)/python bench/io.py
 	$(BIN)/python bench/scenes.py
 	$(BIN)/python bench/record.py
+	$(BIN)/python bench/viewer.py
+	$(BIN)/python bench/augment.py
+	$(BIN)/python bench/train.py --steps 150
+	$(BIN)/python bench/train_ssarnn.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
