@@ -89,8 +89,8 @@ def test_forward_key_moves_the_towel_hand_away_from_its_head_camera():
         forward = view_frame(scene).forward
     scene.close()
     moved = obs["obs/ee_pos"] - start
-    # the left head camera looks out along +X towards the towel, turned a little sideways
-    assert forward[0] > 0.9 and forward[2] == 0.0
+    # the stereo head looks out along +X towards the towel (its two cameras toe out symmetrically about it)
+    assert forward[0] > 0.95 and forward[2] == 0.0
     # 5 ticks at 0.10 m/s = 5 cm along the view, nothing across it
     assert float(moved @ forward) == pytest.approx(0.05, abs=0.01)
     assert np.linalg.norm(moved - (moved @ forward) * forward) < 0.01

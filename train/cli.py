@@ -86,6 +86,9 @@ def _train_with_progress(spec: Any, config: Any, options: Any) -> None:
 
     console = Console(stderr=True)
     quiet = int(os.environ.get("RANK", "0")) != 0 or not sys.stderr.isatty()
+    if int(os.environ.get("RANK", "0")) == 0:  # say what runs where before the first (possibly long) epoch
+        typer.echo(f"training {spec.name} on {options.data} into {options.out}: {options.epochs} epochs"
+                   f"{' (resuming)' if options.resume else ''}")
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                TextColumn("{task.fields[losses]}"))
     with Progress(*columns, console=console, disable=quiet, transient=False) as bar:

@@ -3,8 +3,9 @@
 A person pushing a key or a stick means a direction in the picture they look
 at, not a world axis: the stack's head camera looks along -X, so "right" is +Y;
 the towel's head looks along +X, so "right" is -Y. `ViewFrame` takes those
-directions from the scene's first recorded camera (its image x axis made level,
-its viewing direction made level, and world up), and `EeTarget` integrates a
+directions from the scene's recorded cameras (their mean image x axis made
+level, their mean viewing direction made level, and world up: a stereo head's
+toed-out pair averages to the head's own view), and `EeTarget` integrates a
 velocity given in them into a target position that starts where the hand is.
 
 The stack's hand lives in the Y-Z plane (x is ignored by its IK), so its frame
@@ -52,13 +53,14 @@ def _level(vector: np.ndarray, fallback: np.ndarray) -> np.ndarray:
 
 
 def view_frame(scene: Scene) -> ViewFrame:
-    """The frame of the scene's first recorded camera (call after `reset`: it reads the camera's pose)."""
+    """The frame of the scene's recorded cameras (call after `reset`: it reads their poses)."""
     if not scene.cameras:
         raise DeviceError(f"{scene.name}: has no camera to steer by")
     model, data = scene.model, scene.data
-    camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, next(iter(scene.cameras)))
+    cameras = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name) for name in scene.cameras]
     mujoco.mj_kinematics(model, data)  # cam_xmat is only filled by a forward pass
-    axes = data.cam_xmat[camera].reshape(3, 3)  # columns: image right, image up, backwards
+    # A stereo head's cameras are toed out symmetrically: their mean axes are the head's own view.
+    axes = np.mean([data.cam_xmat[camera].reshape(3, 3) for camera in cameras], axis=0)  # right, up, backwards
     forward = _level(-axes[:, 2], np.array([1.0, 0.0, 0.0]))
     right = _level(axes[:, 0], np.cross(forward, _UP))
     locked = LOCKED_WORLD_AXES.get(scene.name, ())
