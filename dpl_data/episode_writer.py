@@ -38,6 +38,8 @@ PARTIAL_SUFFIX = ".partial"
 # object readable by the 1.10 tools users have (h5dump, HDFView, MATLAB): with "latest" the HDF5 2.0
 # inside h5py encodes the bool attributes in a datatype version that 1.10 and 1.12 cannot read.
 HDF5_LIBVER = ("v110", "v110")
+# Files written without SWMR (exports, windows) may start from the oldest format, capped the same way.
+HDF5_LIBVER_NO_SWMR = ("earliest", HDF5_LIBVER[1])
 # Default block size: about 4 MiB of frames (fewer, larger HDF5 writes), 16 to 256 frames.
 BLOCK_BYTES = 4 * 2**20
 BLOCK_FRAMES_RANGE = (16, 256)
@@ -374,9 +376,13 @@ class EpisodeWriter:
             os.link(self.partial, self.path)  # fails rather than overwrite a finished episode
         except FileExistsError as exc:
             raise EpisodeFileError(f"{self.path}: appeared while writing; partial kept at {self.partial}") from exc
-        os.unlink(self.partial)
-        fsync_path(self.path.parent)
-        # The episode is committed from here on: a failure to record it elsewhere must not report it lost.
+        # The episode is committed from here on (the link is the commit): nothing after it may report it lost.
+        try:
+            os.unlink(self.partial)  # left behind, repair sees it is the same file as the episode and drops it
+            fsync_path(self.path.parent)
+        except OSError as exc:
+            warnings.warn(f"{self.path}: finished, but tidying up after the rename failed ({exc})", DplWarning,
+                          stacklevel=2)
         if self._on_finish is not None:
             try:
                 self._on_finish(self.path)

@@ -7,6 +7,7 @@ callback. The viewer and the live stream are imported only when asked for.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 from pathlib import Path
@@ -16,18 +17,13 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from dpl_data.data_root import data_root
 from dpl_data.errors import DplError
 from teleop.recorder import RecordConfig, Status, positions_from_text, record
 from teleop.recording_target import RecorderError, preflight
 
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
-DATA_ENV = "DPL_DATA"
 TASKS = ("towel", "stack", "handover")
-
-
-def data_root() -> Path:
-    """Where datasets live: $DPL_DATA, else ./data."""
-    return Path(os.environ.get(DATA_ENV) or "data")
 
 
 def has_display() -> bool:
@@ -49,8 +45,9 @@ def resolve_auto() -> tuple[str, str]:
 
 
 def _optional(module: str, what: str) -> Any:
+    """Import a collaborator module only when asked for; its absence is one line."""
     try:
-        return __import__(module, fromlist=["_"])
+        return importlib.import_module(module)
     except ImportError as exc:
         raise DplError(f"{what} needs {module}, which is not installed here ({exc}); run without it") from exc
 
@@ -98,7 +95,7 @@ def record_command(
 
     err = Console(stderr=True, highlight=False)
     scene = make_scene(task)
-    viewer = stream = None
+    chosen = viewer = stream = None
     try:
         preflight(config, scene)  # bad options end here, in one line, before anything is written or said
         if device == "auto":
@@ -123,7 +120,7 @@ def record_command(
 
             report = record(config, chosen, scene=scene, viewer=viewer, live=stream, progress=progress)
     finally:
-        for part in (viewer, stream):
+        for part in (viewer, stream, chosen):  # a device's close is safe twice (the recorder closes it too)
             if part is not None:
                 part.close()
         scene.close()

@@ -10,6 +10,7 @@ import shutil
 import struct
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -402,7 +403,8 @@ def test_a_dataset_without_write_permission_is_refused(tmp_path, capsys, synthet
             assert_refused_in(tmp_path, capsys, args, match="locked")
 
 
-def rewrite_mcap(src: Path, dst: Path, metadata=lambda name, m: m, message=lambda topic, data: data) -> Path:
+def rewrite_mcap(src: Path, dst: Path, metadata=lambda name, m: m, message=lambda topic, data: data,
+                 schema=lambda name, data: data) -> Path:
     """Copy an MCAP record by record, letting `metadata` and `message` change what is copied."""
     from mcap.reader import make_reader
     from mcap.writer import CompressionType, Writer
@@ -414,7 +416,8 @@ def rewrite_mcap(src: Path, dst: Path, metadata=lambda name, m: m, message=lambd
         writer.start()
         for m in reader.iter_metadata():
             writer.add_metadata(m.name, metadata(m.name, dict(m.metadata)))
-        schemas = {sid: writer.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()}
+        schemas = {sid: writer.register_schema(s.name, s.encoding, schema(s.name, s.data))
+                   for sid, s in summary.schemas.items()}
         channels = {cid: writer.register_channel(c.topic, c.message_encoding, schemas[c.schema_id], c.metadata)
                     for cid, c in summary.channels.items()}
         for _, channel, msg in reader.iter_messages(log_time_order=False):
@@ -441,3 +444,55 @@ def test_deeply_nested_json_in_an_mcap_is_refused(tmp_path, capsys, synthetic_da
         bad = rewrite_mcap(good, tmp_path / "bad.mcap",
                            message=lambda topic, data: NESTED.encode() if topic == "/time" else data)
     assert_refused_in(tmp_path, capsys, ["convert", bad, "--to", "hdf5", "--out", tmp_path / "back"], match="bad.mcap")
+
+
+def damaged_metadata(src: Path, dst: Path) -> Path:
+    """A copy of `src` with one byte of the last object header (a dataset's) changed: its checksum fails."""
+    data = bytearray(src.read_bytes())
+    header = data.rindex(b"OHDR")
+    data[header + 8] ^= 0xFF
+    dst.write_bytes(bytes(data))
+    return dst
+
+
+def test_damaged_hdf5_metadata_is_one_line_for_every_reader(tmp_path, capsys, synthetic_dataset):
+    """What h5py raises on damaged metadata (RuntimeError, KeyError, ...) is a corrupt file, not a bug."""
+    bad = damaged_metadata(synthetic_dataset.root / "episodes" / "episode_000000.h5", tmp_path / "damaged.h5")
+    for args in (["info", bad], ["view", bad, "--out", tmp_path / "x.png"],
+                 ["convert", bad, "--to", "mcap", "--out", tmp_path / "m"],
+                 ["convert", bad, "--to", "robomimic", "--out", tmp_path / "r.hdf5"]):
+        assert_refused_in(tmp_path, capsys, args, match="damaged.h5")
+
+
+def test_repair_drops_a_damaged_partial_at_once(tmp_path, capsys, synthetic_dataset):
+    """A SWMR reader retries each failed metadata checksum (100 times, backing off): repair reads once."""
+    import subprocess as sp
+
+    partial = synthetic_dataset.root / "episodes" / ".episode_000003.h5.partial"
+    writer_code = textwrap.dedent("""
+        import os, signal, sys
+        import numpy as np
+        from dpl_data.episode_writer import EpisodeWriter
+        writer = EpisodeWriter(sys.argv[1], {"task": "towel", "rate_hz": 10.0}, block_frames=4)
+        for i in range(8):
+            writer.append({"obs/joints": np.float32([i, 1])}, time=0.1 * i)
+        os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    killed = tmp_path / "episode_000003.h5"
+    sp.run([sys.executable, "-c", writer_code, str(killed)])
+    damaged_metadata(tmp_path / ".episode_000003.h5.partial", partial)
+    started = time.perf_counter()
+    code, err = run_cli(capsys, ["repair", synthetic_dataset.root])
+    assert code == 0, err
+    assert time.perf_counter() - started < 10.0
+    assert not partial.exists() and len(Dataset(synthetic_dataset.root).episodes) == 3
+
+
+def test_a_joint_schema_without_its_fields_is_refused(tmp_path, capsys, synthetic_dataset):
+    """A schema that is called foxglove.JointStates but defines other fields (here a renamed `position`)."""
+    code, err = run_cli(capsys, ["convert", synthetic_dataset.root, "--to", "mcap", "--out", tmp_path / "mcap"])
+    assert code == 0, err
+    good = sorted((tmp_path / "mcap").glob("*.mcap"))[0]
+    bad = rewrite_mcap(good, tmp_path / "bad.mcap", schema=lambda name, data: data.replace(b"position", b"posiIion"))
+    assert_refused_in(tmp_path, capsys, ["convert", bad, "--to", "hdf5", "--out", tmp_path / "back"],
+                      match="not a JointStates message")

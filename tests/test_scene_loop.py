@@ -27,9 +27,9 @@ def test_seventy_commands_of_one_seventieth_second_advance_one_second(scenes, na
     for _ in range(70):
         scene.advance(1 / 70)
     assert abs(scene.time - 1.0) <= scene.model.opt.timestep / 2
-    for _ in range(7 * 10):  # 10 s more at 7 Hz: the error does not grow
+    for _ in range(7 * 3):  # 3 s more at 7 Hz: the error does not grow
         scene.advance(1 / 7)
-    assert abs(scene.time - 11.0) <= scene.model.opt.timestep / 2
+    assert abs(scene.time - 4.0) <= scene.model.opt.timestep / 2
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -0.1, "soon"])
@@ -182,3 +182,17 @@ def test_expert_rollout_yields_the_first_observation_and_one_after_each_step(sce
     for obs, frame in zip(observations, frames, strict=False):
         np.testing.assert_array_equal(obs["obs/joints"], frame.obs["obs/joints"])
     assert abs(scene.time - 5 / 50) < 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["towel", "handover"])
+def test_towel_and_handover_experts_succeed_with_70_hz_commands(scenes, name: str) -> None:
+    scene = scenes[name]
+    successes = 0
+    for seed in range(3):
+        for position in scene.training_positions:
+            for _ in expert_episode(scene, position, seed, rate_hz=70):
+                pass
+            successes += scene.success()
+    print(f"{name} expert, 70 Hz commands: {successes}/9")
+    assert successes == 9

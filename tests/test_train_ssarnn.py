@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,9 +17,10 @@ from dpl_data.dataset import Dataset
 from tests.train_datasets import record_dataset
 from train.errors import TrainError
 from train.models import model_spec
-from train.models.ssarnn import SSARNNConfig, StochasticSARNN, disparity_losses, gaussian_nll, ssarnn_losses
+from train.models.ssarnn import SSARNNConfig, StochasticSARNN, disparity_losses, gaussian_nll
 from train.policy import load_policy
 from train.ssarnn_cli import TABLE_I, resolve_table_row
+from train.ssarnn_pictures import point_distance
 from train.trainer import TrainOptions, train
 
 SMALL = {"channels": (4, 8), "point_hidden": 16, "joint_hidden": 16, "union_hidden": 8}  # the structure, smaller
@@ -38,7 +40,7 @@ def _config(model: int, **extra) -> SSARNNConfig:
 
 def _train(data: Path, out: Path, config: SSARNNConfig, epochs: int, lr: float = 3e-3) -> list[dict[str, float]]:
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=2, learning_rate=lr, seed=0,
-                           checkpoint_every=epochs, device="cpu")
+                           checkpoint_every=epochs, device="cpu", threads=1)
     return train(model_spec("ssarnn"), config, options).rows
 
 
@@ -126,7 +128,7 @@ def test_overlap_comes_from_the_manifest_else_the_paper(towel_data, tmp_path) ->
     samples = spec.load_samples(dataset, _config(6), "train")
     assert spec.fit_normalization(samples, _config(6))["stereo"]["overlap_px"] == 41  # no calibration: paper 001
     copy = tmp_path / "towel"
-    subprocess.run(["cp", "-r", str(towel_data), str(copy)], check=True)
+    shutil.copytree(towel_data, copy)
     Dataset(copy).update(stereo={"overlap_px": 38})
     normalization = spec.fit_normalization(spec.load_samples(Dataset(copy), _config(6), "train"), _config(6))
     assert normalization["stereo"] == {"overlap_px": 38, "source": "dataset.json stereo.overlap_px"}
@@ -177,6 +179,17 @@ def test_overfit_on_one_episode_reaches_a_small_joint_error(towel_data, tmp_path
     assert float(spec.losses(network, batch, config, None)["joint_error"]) < 0.05
 
 
+def test_point_distance_is_zero_for_the_same_scene_points_and_measured_across_the_window() -> None:
+    """Table IV's distance: a point at column 30 of the left image (window column 7) and column 7 of the right
+    one are the same point; moving the right one 4 columns away gives 4/40 of the window."""
+    left = np.array([[[30 / 63, 0.5]] * 5])
+    right = np.array([[[7 / 63, 0.5]] * 5])
+    starts = np.array([23, 0])
+    assert point_distance(left, right, starts, 41, 64)[0] == pytest.approx(0.0, abs=1e-9)
+    right[..., 0] += 4 / 63
+    assert point_distance(left, right, starts, 41, 64)[0] == pytest.approx(4 / 40)
+
+
 def test_ssarnn_losses_report_every_term(towel_data) -> None:
     spec = model_spec("ssarnn")
     config = _config(6)
@@ -186,4 +199,20 @@ def test_ssarnn_losses_report_every_term(towel_data) -> None:
     assert set(losses) == {"loss", "image", "points", "joints", "disparity", "joint_error"}
     total = (0.1 * losses["image"] + 0.1 * losses["points"] + losses["joints"] + losses["disparity"])
     assert torch.allclose(losses["loss"], total)
-    assert ssarnn_losses is not None and json.dumps(config.__dict__)
+    assert json.loads(json.dumps(config.__dict__))["channels"] == [4, 8]  # config.json round trip
+    assert SSARNNConfig(**json.loads(json.dumps(config.__dict__))).channels == (4, 8)
+
+
+def test_quick_trains_a_half_width_cnn_at_a_higher_learning_rate(towel_data, tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from train.cli import app
+
+    out = tmp_path / "quick"
+    result = CliRunner().invoke(app, ["ssarnn", "--data", str(towel_data), "--quick", "--epochs", "1",
+                                      "--out", str(out), "--threads", "1", "--model", "5"])
+    assert result.exit_code == 0, result.output
+    stored = json.loads((out / "config.json").read_text())
+    assert stored["config"]["channels"] == [8, 16] and stored["training"]["learning_rate"] == 1e-3
+    assert (stored["config"]["camera"], stored["config"]["variance"], stored["config"]["disparity"]) == (
+        "stereo", False, True)

@@ -65,6 +65,9 @@ def run_training(model: str, config_values: dict[str, Any], data: Path | None, e
         raise TrainError(f"--epochs and --checkpoint-every must be >= 1, got {epochs} and {checkpoint_every}")
     if out is None:
         out = latest_run(runs_root(), model) if resume else new_run_path(runs_root(), model)
+    if quick:  # a model's --quick may also shrink its config and raise its learning rate (ssarnn does)
+        config_values = {**config_values, **spec.quick.get("config", {})}
+        lr = lr or spec.quick.get("learning_rate")
     config = spec.config(**config_values)
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=batch_size or spec.batch_size,
                            learning_rate=lr or spec.learning_rate, seed=seed, checkpoint_every=checkpoint_every,
@@ -83,6 +86,9 @@ def _train_with_progress(spec: Any, config: Any, options: Any) -> None:
 
     console = Console(stderr=True)
     quiet = int(os.environ.get("RANK", "0")) != 0 or not sys.stderr.isatty()
+    if int(os.environ.get("RANK", "0")) == 0:  # say what runs where before the first (possibly long) epoch
+        typer.echo(f"training {spec.name} on {options.data} into {options.out}: {options.epochs} epochs"
+                   f"{' (resuming)' if options.resume else ''}")
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                TextColumn("{task.fields[losses]}"))
     with Progress(*columns, console=console, disable=quiet, transient=False) as bar:
