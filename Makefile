@@ -58,6 +58,7 @@ bench: system-libs $(STAMP)
 	$(BIN)/python bench/augment.py
 	$(BIN)/python bench/train.py --steps 150
 	$(BIN)/python bench/train_ssarnn.py
+	$(BIN)/python -m bench.eval
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -138,7 +138,8 @@ def test_a_person_starts_saves_rerecords_and_stops_with_keys(tmp_path: Path, han
     assert lengths == [3, 10]  # saved early after 3 frames; then the whole 0.2 s at 50 Hz
     assert (1, "discarded") in viewer.states and (2, "saved") in viewer.states
     assert report.lateness is not None and report.lateness.ticks >= 17
-    assert wall > (4 + 3 + 10) / 50  # a person's session keeps wall-clock time
+    # a person's session keeps wall-clock time: every tick but the first of each of the 3 stretches waits 1/50 s
+    assert wall >= (4 + 3 + 10 - 3) / 50
     assert live.specs["obs/joints"]["names"] == HANDOVER_JOINTS and live.specs["obs/joints"]["unit"] == "rad"
     assert len(live.published) == 4 + 3 + 10 and "action/joints" in live.published[0][1]
     assert not list((tmp_path / "ds" / "episodes").glob(".*partial"))
