@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dpl_data.dataset import write_json_atomic
 from teleop.devices.device import DeviceError
 from teleop.devices.dynamixel_bus import DEFAULT_BAUDRATE, TICKS_PER_TURN
 
@@ -78,17 +77,7 @@ class LeaderCalibration:
         """Write atomically (temp file + rename): a killed calibration leaves the old file whole."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        handle, temp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-        try:
-            with os.fdopen(handle, "w") as out:
-                json.dump(self.to_json(), out, indent=2)
-                out.write("\n")
-                out.flush()
-                os.fsync(out.fileno())
-            os.replace(temp, path)
-        except BaseException:
-            Path(temp).unlink(missing_ok=True)
-            raise
+        write_json_atomic(path, self.to_json())
         return path
 
 
