@@ -18,12 +18,10 @@ from torch import nn
 from dpl_data.dataset import Dataset
 from train.errors import TrainError
 from train.models.qdm import QDMRNN, QDMConfig, qdm_losses
-from train.models.spec import Batch, ModelSpec, Sample
+from train.models.spec import Batch, ModelSpec, Sample, padded_range
 
 POSE_NAMES = ["y", "z", "gripper"]
 PLANE_AXES = slice(1, 3)  # obs/ee_pos (x, y, z): the stack arm moves in the Y-Z plane
-RANGE_MARGIN = 0.05  # of the training range, on each side
-MIN_SPAN = 1e-3  # a dimension that never moved still gets a range this wide
 
 
 def required_streams(config: QDMConfig) -> list[str]:
@@ -51,9 +49,7 @@ def load_samples(dataset: Dataset, config: QDMConfig, split: str) -> list[Sample
 
 def fit_normalization(samples: list[Sample], config: QDMConfig) -> dict[str, Any]:
     poses = np.concatenate([s["pose"] for s in samples])
-    low, high = poses.min(0).astype(np.float64), poses.max(0).astype(np.float64)
-    span = np.maximum(high - low, MIN_SPAN)
-    low, high = low - RANGE_MARGIN * span, high + RANGE_MARGIN * span
+    low, high = padded_range(poses)
     image_hw = list(samples[0]["images"].shape[1:3])
     if any(list(s["images"].shape[1:3]) != image_hw for s in samples):
         raise TrainError(f"qdm: camera {config.camera!r} frames differ in size between episodes")

@@ -12,6 +12,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -34,6 +35,16 @@ class Policy(Protocol):
 
 Sample = dict[str, Any]
 Batch = dict[str, torch.Tensor]
+
+RANGE_MARGIN = 0.05  # of the training range, on each side: a policy may go a little past the demonstrations
+MIN_SPAN = 1e-3  # a dimension that never moved still gets a range this wide
+
+
+def padded_range(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float64 (D,) of `values` (N, D), widened by RANGE_MARGIN and floored at MIN_SPAN."""
+    low, high = values.min(0).astype(np.float64), values.max(0).astype(np.float64)
+    span = np.maximum(high - low, MIN_SPAN)
+    return low - RANGE_MARGIN * span, high + RANGE_MARGIN * span
 
 
 @dataclass(frozen=True)

@@ -21,11 +21,8 @@ from torch import nn
 
 from dpl_data.dataset import Dataset
 from train.errors import TrainError
-from train.models.spec import Batch, ModelSpec, Sample
+from train.models.spec import Batch, ModelSpec, Sample, padded_range
 from train.models.ssarnn import PAPER_OVERLAP_PX, SSARNNConfig, StochasticSARNN, ssarnn_losses
-
-RANGE_MARGIN = 0.05  # of the training range, on each side
-MIN_SPAN = 1e-3  # a joint that never moved still gets a range this wide
 
 
 def required_streams(config: SSARNNConfig) -> list[str]:
@@ -74,9 +71,7 @@ def load_samples(dataset: Dataset, config: SSARNNConfig, split: str) -> list[Sam
 
 def fit_normalization(samples: list[Sample], config: SSARNNConfig) -> dict[str, Any]:
     joints = np.concatenate([s["joints"] for s in samples])
-    low, high = joints.min(0).astype(np.float64), joints.max(0).astype(np.float64)
-    span = np.maximum(high - low, MIN_SPAN)
-    low, high = low - RANGE_MARGIN * span, high + RANGE_MARGIN * span
+    low, high = padded_range(joints)
     image_hw = list(samples[0]["images"].shape[2:4])
     if any(list(s["images"].shape[2:4]) != image_hw for s in samples):
         raise TrainError("ssarnn: camera frames differ in size between episodes")
