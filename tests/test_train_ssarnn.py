@@ -115,6 +115,27 @@ def test_frame_by_frame_reference_computes_the_same_outputs() -> None:
         assert torch.allclose(batched[key], single[key], atol=1e-5), key
 
 
+def test_cnn_chunks_compute_the_outputs_and_gradients_of_one_call() -> None:
+    # in float64, so that summing in another order cannot hide (or fake) a difference
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        images, joints = torch.rand(2, 5, 2, 3, 64, 64), torch.rand(2, 5, 9) * 2 - 1
+        runs = []
+        for chunk in (0, 3):  # 10 frames in calls of 3: the last chunk is short
+            torch.manual_seed(0)
+            network = StochasticSARNN(SSARNNConfig(**SMALL, cnn_chunk=chunk), (64, 64), overlap_px=41)
+            outputs = network(images, joints)
+            sum(value.sum() for value in outputs.values() if value is not None).backward()
+            runs.append((outputs, [p.grad.clone() for p in network.parameters()]))
+    finally:
+        torch.set_default_dtype(default)
+    (whole, whole_grads), (chunked, chunked_grads) = runs
+    for key in whole:
+        assert whole[key] is None or torch.allclose(whole[key], chunked[key], rtol=1e-9, atol=1e-12), key
+    assert all(torch.allclose(a, b, rtol=1e-9, atol=1e-12) for a, b in zip(whole_grads, chunked_grads, strict=True))
+
+
 @pytest.mark.parametrize("model", sorted(TABLE_I))
 def test_each_table_i_model_trains_and_its_loss_falls(towel_data, tmp_path, model) -> None:
     rows = _train(towel_data, tmp_path / "run", _config(model), epochs=4)

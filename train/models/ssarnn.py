@@ -65,6 +65,7 @@ class SSARNNConfig:
     min_log_var: float = -12.0  # the predicted log variance is clamped from below (normalized units)
     image_noise: float = 0.0  # training noise on input images, std in 0..255 pixel values
     joint_noise: float = 0.0  # training noise on input joints, std in normalized [-1, 1] units
+    cnn_chunk: int = 16  # frames per CNN call in training (measured best, 14-16); 0: all B x T frames in one call
 
     def __post_init__(self) -> None:
         self.channels = tuple(int(c) for c in self.channels)  # config.json gives a list back
@@ -72,7 +73,8 @@ class SSARNNConfig:
                   "channels": len(self.channels) == 2 and min(self.channels) >= 1,
                   "overlap_px": self.overlap_px is None or self.overlap_px >= 2,
                   "temperature": self.temperature > 0, "heatmap_sigma": self.heatmap_sigma > 0,
-                  "image_noise": self.image_noise >= 0, "joint_noise": self.joint_noise >= 0}
+                  "image_noise": self.image_noise >= 0, "joint_noise": self.joint_noise >= 0,
+                  "cnn_chunk": self.cnn_chunk >= 0}
         checks.update({n: getattr(self, n) >= 0 for n in ("alpha_image", "alpha_point", "alpha_joint",
                                                            "alpha_x", "alpha_y")})
         checks.update({n: getattr(self, n) >= 1 for n in ("point_hidden", "joint_hidden", "union_hidden")})
@@ -209,7 +211,7 @@ class StochasticSARNN(nn.Module):
         batch, frames = images.shape[:2]
         if frame_by_frame:
             return self._forward_frame_by_frame(images, joints)
-        encoded, features = self.encoder(images.flatten(0, 1))
+        encoded, features = self._chunked(self.encoder, images.flatten(0, 1))
         encoded = encoded.view(batch, frames, *encoded.shape[1:])
         features = features.view(batch, frames, *features.shape[1:])
         state = self.initial_state(batch, images.device)
@@ -219,10 +221,20 @@ class StochasticSARNN(nn.Module):
             hidden_point.append(h_point)
             hidden_joint.append(h_joint)
         decoded, mean, log_var = self._heads(torch.stack(hidden_point, 1), torch.stack(hidden_joint, 1))
-        predicted = self.decoder(decoded.flatten(0, 1), features[:, :-1].flatten(0, 1))
+        predicted = self._chunked(self.decoder, decoded.flatten(0, 1), features[:, :-1].flatten(0, 1))
         return {"encoded": encoded, "decoded": decoded, "images": predicted.view(batch, frames - 1,
                                                                                  *predicted.shape[1:]),
                 "mean": mean, "log_var": log_var}
+
+    def _chunked(self, module: nn.Module, *inputs: torch.Tensor):
+        """`module` over the frames (dim 0) of `inputs` in calls of `cnn_chunk` frames, outputs concatenated."""
+        size = self.config.cnn_chunk
+        if size == 0 or inputs[0].shape[0] <= size:
+            return module(*inputs)
+        parts = [module(*chunk) for chunk in zip(*(x.split(size) for x in inputs), strict=True)]
+        if isinstance(parts[0], tuple):
+            return tuple(torch.cat(p) for p in zip(*parts, strict=True))
+        return torch.cat(parts)
 
     def _forward_frame_by_frame(self, images: torch.Tensor, joints: torch.Tensor) -> dict:
         state = self.initial_state(images.shape[0], images.device)
