@@ -43,11 +43,11 @@ def draw_speeds(episode_path: Path, speeds: Sequence[float], out: Path, stream: 
         axis.set_ylabel(f"{stream.split('/')[-1]} [rad]")
         axis.set_title(f"speed {speed:g}x: {len(time)} frames at {rate_hz:g} Hz", fontsize=9, loc="left")
         axis.grid(alpha=0.3)
-    figure.legend(*axes[0, 0].get_legend_handles_labels(), fontsize=7, ncol=min(len(names), 9),
+    figure.legend(*axes[0, 0].get_legend_handles_labels(), fontsize=7, ncol=min(len(names), 4),
                   loc="lower center")
     axes[-1, 0].set_xlabel("time [s]")
     figure.suptitle(f"{title}: `dpl augment --speeds` (linear joints, nearest gripper)", fontsize=10)
-    figure.tight_layout(rect=(0, 0.04, 1, 1))
+    figure.tight_layout(rect=(0, 0.07, 1, 1))  # room for two legend rows of joint names
     out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(out, dpi=110)
     plt.close(figure)
