@@ -8,7 +8,6 @@ callback. The viewer and the live stream are imported only when asked for.
 from __future__ import annotations
 
 import importlib
-import os
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -19,29 +18,12 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from dpl_data.data_root import data_root
 from dpl_data.errors import DplError
+from teleop.devices.auto import choose_device, display_available
 from teleop.recorder import RecordConfig, Status, positions_from_text, record
 from teleop.recording_target import RecorderError, preflight
 
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
 TASKS = ("towel", "stack", "handover")
-
-
-def has_display() -> bool:
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def resolve_auto() -> tuple[str, str]:
-    """The device `auto` stands for here, and why. REPLACE with teleop.devices.auto once that module lands
-    (it is tried first): this stand-in knows no joystick, so it picks the keyboard with a display and the
-    script without."""
-    try:
-        from teleop.devices.auto import choose_device
-    except ImportError:
-        if has_display():
-            return "keyboard", "a display is there"
-        return "script", "no display"
-    choice = choose_device()
-    return choice.device, choice.reason
 
 
 def _optional(module: str, what: str) -> Any:
@@ -99,10 +81,10 @@ def record_command(
     try:
         preflight(config, scene)  # bad options end here, in one line, before anything is written or said
         if device == "auto":
-            device, reason = resolve_auto()
+            device, reason = choose_device()
             err.print(f"device auto: {device} ({reason})")
         chosen = _build_device(device, port=port, mapping=mapping, calibration=calibration)
-        if not headless and not has_display():
+        if not headless and not display_available():
             err.print("no display: recording headless")
             headless = True
         if not headless:
