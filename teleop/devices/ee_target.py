@@ -14,17 +14,19 @@ locks world x: forward and back do nothing there, right and up stay exact.
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 
-from teleop.devices.device import DeviceError
+from teleop.devices.device import Device, DeviceError, Event
+from teleop.devices.pygame_events import shared_pump
 
 if TYPE_CHECKING:
-    from teleop.scenes.scene import Scene
+    from teleop.scenes.scene import Command, Scene
 
 LOCKED_WORLD_AXES: dict[str, tuple[int, ...]] = {"stack": (0,)}  # scene -> world axes its ee command ignores
 _UP = np.array([0.0, 0.0, 1.0])
@@ -99,3 +101,50 @@ class EeTarget:
             if distance > self.max_lead_m:
                 self.position = self.position - lead * (1.0 - self.max_lead_m / distance)
         return self.position.copy()
+
+
+class HandSteeringDevice(Device):
+    """What the keyboard and the joystick share: a velocity in the view frame drives an `EeTarget`.
+
+    Subclasses set `max_lead_m` and implement `velocity()` [m/s] (right, forward,
+    up); `_gripper` holds the current gripper command (0 open, 1 closed), and
+    `_subscription` their handle on the shared pygame event pump.
+    """
+
+    max_lead_m: float
+
+    def __init__(self) -> None:
+        self._subscription: Any = None
+        self._target: EeTarget | None = None
+        self._gripper = 0.0
+        self._dt = 0.1
+
+    def _attach(self, scene: Scene, rate_hz: float, subscription: Any) -> None:
+        self._scene = scene
+        self._dt = 1.0 / float(rate_hz)
+        self._subscription = subscription
+
+    def begin_episode(self, obs: Mapping[str, np.ndarray]) -> None:
+        self._target = EeTarget(view_frame(self._scene), self.max_lead_m)
+        self._target.start(obs)
+        # the gripper starts as observed, so a hand that holds something (the handover's baton) keeps holding it
+        self._gripper = 1.0 if float(np.asarray(obs["obs/gripper"]).reshape(-1)[0]) > 0.5 else 0.0
+
+    @abstractmethod
+    def velocity(self) -> np.ndarray:
+        """(right, forward, up) [m/s] the person asks for now."""
+
+    def _command(self, obs: Mapping[str, np.ndarray]) -> Command:
+        """The target moved by this tick's velocity (leashed to the measured hand), with the gripper."""
+        from teleop.scenes.scene import Command
+
+        target = self._target.step(self.velocity(), self._dt, obs.get("obs/ee_pos"))
+        return Command(ee_pos=target, gripper=self._gripper)
+
+    def events(self) -> list[Event]:
+        return shared_pump().take_session_events()
+
+    def close(self) -> None:
+        if self._subscription is not None:
+            self._subscription.close()
+            self._subscription = None

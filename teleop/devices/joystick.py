@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from teleop.devices.device import Device, DeviceError, Event, register
-from teleop.devices.ee_target import EeTarget, view_frame
+from teleop.devices.device import DeviceError, Event, register
+from teleop.devices.ee_target import HandSteeringDevice
 from teleop.devices.mapping import DeviceMapping
 from teleop.devices.pygame_events import pygame, shared_pump
 
@@ -40,13 +40,14 @@ def deadzone_scale(value: float, deadzone: float) -> float:
 
 
 @register
-class JoystickDevice(Device):
+class JoystickDevice(HandSteeringDevice):
     """Moves the end-effector along the view's right/forward/up; see the module docstring."""
 
     name = "joystick"
     interactive = True
 
     def __init__(self, mapping: str | Path | None = None, index: int | None = None) -> None:
+        super().__init__()
         table = DeviceMapping("joystick", mapping)
         self.source = table.source
         self.index = table.integer("index", 0, MAX_INDEX) if index is None else int(index)
@@ -64,15 +65,9 @@ class JoystickDevice(Device):
         if len(set(buttons)) != len(buttons) or len(self.session_buttons) != len(SESSION_BUTTONS):
             raise DeviceError(f"{self.source}: [gripper] and [session] bind one button to two actions")
         self._joystick = None
-        self._subscription = None
-        self._target: EeTarget | None = None
-        self._gripper = 0.0
-        self._dt = 0.1
 
     def connect(self, scene: Scene, rate_hz: float) -> None:
-        self._scene = scene
-        self._dt = 1.0 / float(rate_hz)
-        self._subscription = shared_pump().subscribe(without_display=True)
+        self._attach(scene, rate_hz, shared_pump().subscribe(without_display=True))
         pygame.joystick.init()
         count = pygame.joystick.get_count()
         if self.index >= count:
@@ -85,11 +80,6 @@ class JoystickDevice(Device):
             raise DeviceError(f"{self.source}: uses axis {max(used_axes)} or button "
                               f"{max(self.close_button, self.open_button, *self.session_buttons)}, but "
                               f"{self._joystick.get_name()!r} has {axes} axes and {buttons} buttons")
-
-    def begin_episode(self, obs: Mapping[str, np.ndarray]) -> None:
-        self._target = EeTarget(view_frame(self._scene), self.max_lead_m)
-        self._target.start(obs)
-        self._gripper = 1.0 if float(np.asarray(obs["obs/gripper"]).reshape(-1)[0]) > 0.5 else 0.0
 
     def _poll(self) -> None:
         """Handle this pad's button presses since the last poll; stick state is read separately."""
@@ -114,22 +104,17 @@ class JoystickDevice(Device):
                          for axis, sign in self.axes])
 
     def read(self, obs: Mapping[str, np.ndarray]) -> Command | None:
-        from teleop.scenes.scene import Command
-
         self._poll()
         if self._target is None:
             raise RuntimeError("joystick: begin_episode() comes before read()")
         if self.trigger_axis >= 0:
             self._gripper = float(np.clip((self._joystick.get_axis(self.trigger_axis) + 1.0) / 2.0, 0.0, 1.0))
-        target = self._target.step(self.velocity(), self._dt, obs.get("obs/ee_pos"))
-        return Command(ee_pos=target, gripper=self._gripper)
+        return self._command(obs)
 
     def events(self) -> list[Event]:
         self._poll()
-        return shared_pump().take_session_events()
+        return super().events()
 
     def close(self) -> None:
-        if self._subscription is not None:
-            self._subscription.close()
-            self._subscription = None
+        super().close()
         self._joystick = None

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from teleop.devices.device import Device, DeviceError, Event, register
-from teleop.devices.ee_target import EeTarget, view_frame
+from teleop.devices.device import DeviceError, register
+from teleop.devices.ee_target import HandSteeringDevice
 from teleop.devices.mapping import DeviceMapping
 from teleop.devices.pygame_events import pygame, shared_pump
 
@@ -30,13 +30,14 @@ FOCUS_WINDOW_SIZE = (360, 40)  # (W, H) px of the keyboard's own window when no 
 
 
 @register
-class KeyboardDevice(Device):
+class KeyboardDevice(HandSteeringDevice):
     """Moves the end-effector in the view's right/forward/up at `speed_mps` while keys are held."""
 
     name = "keyboard"
     interactive = True
 
     def __init__(self, mapping: str | Path | None = None) -> None:
+        super().__init__()
         table = DeviceMapping("keyboard", mapping)
         self.speed_mps = table.number("speed_mps", 0.001, 2.0)
         self.max_lead_m = table.number("max_lead_m", 0.001, 1.0)
@@ -48,16 +49,10 @@ class KeyboardDevice(Device):
             raise DeviceError(f"{table.source}: {' and '.join(twice)} are bound to the same key")
         self.move_keys = {codes[f"move.{d}"]: d for d in DIRECTIONS}
         self.close_key, self.open_key = codes["gripper.close"], codes["gripper.open"]
-        self._subscription = None
         self._held: set[int] = set()
-        self._target: EeTarget | None = None
-        self._gripper = 0.0
-        self._dt = 0.1
 
     def connect(self, scene: Scene, rate_hz: float) -> None:
-        self._scene = scene
-        self._dt = 1.0 / float(rate_hz)
-        self._subscription = shared_pump().subscribe()
+        self._attach(scene, rate_hz, shared_pump().subscribe())
         if pygame.display.get_surface() is None:  # no viewer: a small window of our own to receive keys
             window = pygame.display.set_mode(FOCUS_WINDOW_SIZE)
             pygame.display.set_caption("dpl keyboard")
@@ -67,9 +62,7 @@ class KeyboardDevice(Device):
             pygame.display.flip()
 
     def begin_episode(self, obs: Mapping[str, np.ndarray]) -> None:
-        self._target = EeTarget(view_frame(self._scene), self.max_lead_m)
-        self._target.start(obs)
-        self._gripper = 1.0 if float(np.asarray(obs["obs/gripper"]).reshape(-1)[0]) > 0.5 else 0.0
+        super().begin_episode(obs)
         self._held.clear()
 
     def _update_keys(self) -> None:
@@ -94,18 +87,7 @@ class KeyboardDevice(Device):
         return velocity
 
     def read(self, obs: Mapping[str, np.ndarray]) -> Command | None:
-        from teleop.scenes.scene import Command
-
         if self._subscription is None or self._target is None:
             raise RuntimeError("keyboard: connect() and begin_episode() come before read()")
         self._update_keys()
-        target = self._target.step(self.velocity(), self._dt, obs.get("obs/ee_pos"))
-        return Command(ee_pos=target, gripper=self._gripper)
-
-    def events(self) -> list[Event]:
-        return shared_pump().take_session_events()
-
-    def close(self) -> None:
-        if self._subscription is not None:
-            self._subscription.close()
-            self._subscription = None
+        return self._command(obs)
