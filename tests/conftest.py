@@ -25,3 +25,23 @@ def tree_hashes(root: Path) -> dict[str, str]:
     root = Path(root)
     files = [root] if root.is_file() else sorted(p for p in root.rglob("*") if p.is_file())
     return {str(p): hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
+
+
+@pytest.fixture(scope="module")
+def stack():
+    """One stack scene per test module (building and rendering a scene costs; tests reset it)."""
+    from teleop.scenes import make_scene
+
+    scene = make_scene("stack")
+    yield scene
+    scene.close()
+
+
+@pytest.fixture(scope="module")
+def handover():
+    """One handover scene per test module."""
+    from teleop.scenes import make_scene
+
+    scene = make_scene("handover")
+    yield scene
+    scene.close()

@@ -15,7 +15,7 @@ import pytest
 
 from teleop.devices.script import ScriptDevice
 from teleop.recorder import RecordConfig, record
-from teleop.scenes import Command, make_scene
+from teleop.scenes import Command
 from teleop.scenes.perturbations import PERTURBATIONS
 from train.eval.baselines import (
     Demonstration,
@@ -32,13 +32,6 @@ from train.eval.runner import ControllerRecipe, run_trials
 from train.eval.table import to_csv, to_markdown
 from train.eval.trajectory_error import TIME_SCALES, offline_errors, trajectory_error
 from train.eval.trial import TrialSpec, run_trial
-
-
-@pytest.fixture(scope="module")
-def handover():
-    scene = make_scene("handover")
-    yield scene
-    scene.close()
 
 
 @pytest.fixture(scope="module")

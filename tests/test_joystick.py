@@ -23,13 +23,6 @@ def pad():
     joystick.detach()
 
 
-@pytest.fixture(scope="module")
-def stack():
-    scene = make_scene("stack")
-    yield scene
-    scene.close()
-
-
 @pytest.fixture
 def device(pad, stack):
     for axis in range(6):

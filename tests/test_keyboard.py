@@ -16,13 +16,6 @@ from tests.pygame_env import drive, flush_events, post_key, pygame  # SDL dummy 
 RATE_HZ = 10.0
 
 
-@pytest.fixture(scope="module")
-def stack():
-    scene = make_scene("stack")
-    yield scene
-    scene.close()
-
-
 @pytest.fixture
 def keyboard(stack):
     flush_events()

@@ -20,17 +20,9 @@ from teleop.devices import make_device
 from teleop.devices.device import Device, Event
 from teleop.devices.script import ScriptDevice
 from teleop.recorder import RecordConfig, RecorderError, positions_from_text, record
-from teleop.scenes import make_scene
 from tests.conftest import tree_hashes
 
 HANDOVER_JOINTS = ["s0", "s1", "e0", "e1", "w0", "w1", "w2"]
-
-
-@pytest.fixture(scope="module")
-def handover():
-    scene = make_scene("handover")
-    yield scene
-    scene.close()
 
 
 def test_script_is_a_registered_device_that_no_person_drives() -> None:

@@ -16,13 +16,6 @@ from tests.pygame_env import flush_events, post_key, pygame
 HUD = Hud(episode=2, episodes=5, time_s=1.5, state="recording", device="keyboard", missed_deadlines=3, successes=1)
 
 
-@pytest.fixture(scope="module")
-def stack():
-    scene = make_scene("stack")
-    yield scene
-    scene.close()
-
-
 @pytest.fixture
 def viewer(stack):
     flush_events()
