@@ -56,6 +56,11 @@ def interpolate_linear(values: np.ndarray, positions: np.ndarray) -> np.ndarray:
     return mixed.astype(values.dtype)
 
 
+def resample_to(values: np.ndarray, points: int) -> np.ndarray:
+    """(T, ...) -> (points, ...): linear over the whole trajectory, first and last frames kept."""
+    return interpolate_linear(values, np.linspace(0.0, len(values) - 1.0, points))
+
+
 def blend_images(frames: np.ndarray, positions: np.ndarray) -> np.ndarray:
     """(T, H, W, 3) uint8 -> (L, H, W, 3): the two neighbouring frames mixed linearly, rounded."""
     i0, i1, f = _neighbours(positions, len(frames))

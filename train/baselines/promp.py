@@ -22,6 +22,7 @@ import torch
 from movement_primitives.promp import ProMP
 from torch import nn
 
+from augment.resample import resample_to
 from dpl_data.dataset import Dataset, open_dataset
 from dpl_data.normalization import MinMax, ranges_from_json, ranges_to_json
 from train.errors import RunError, TrainError
@@ -45,13 +46,6 @@ class PrompConfig:
         if self.weights_per_dim < 2 or self.samples < 2 or self.conditioning_points < 1 or \
                 not self.observation_std > 0 or not self.regularization > 0:
             raise TrainError(f"promp: invalid config {asdict(self)}")
-
-
-def _resample(values: np.ndarray, samples: int) -> np.ndarray:
-    """(T, D) -> (samples, D) over phase 0..1, linearly interpolated."""
-    phase = np.linspace(0.0, 1.0, len(values))
-    grid = np.linspace(0.0, 1.0, samples)
-    return np.stack([np.interp(grid, phase, values[:, d]) for d in range(values.shape[1])], axis=1)
 
 
 def load_samples(dataset: Dataset, config: PrompConfig, split: str) -> list[Sample]:
@@ -93,8 +87,8 @@ class PrompModel(nn.Module):
         grid = np.linspace(0, 1, self.config.samples)
         weights = []
         for s in samples:
-            joint = self.range.apply(np.concatenate([s["human"], s["robot"]], axis=1))
-            weights.append(promp.weights(grid, _resample(joint, self.config.samples), self.config.regularization))
+            joint = np.asarray(self.range.apply(np.concatenate([s["human"], s["robot"]], axis=1)), np.float64)
+            weights.append(promp.weights(grid, resample_to(joint, self.config.samples), self.config.regularization))
         weights = np.stack(weights)
         cov = np.cov(weights, rowvar=False) if len(weights) > 1 else np.zeros((weights.shape[1],) * 2)
         self.weight_mean.copy_(torch.from_numpy(weights.mean(0)))

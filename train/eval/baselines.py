@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from augment.resample import resample_to
 from dpl_data.dataset import open_dataset
 from teleop.scenes import Command, Scene
 from train.eval.errors import EvalError
@@ -61,14 +62,8 @@ def load_demonstrations(data: Path, split: str = "train") -> tuple[str, list[Dem
 def mean_demonstration(demos: list[Demonstration]) -> Demonstration:
     """The frame-wise mean of demonstrations resampled to their median length (gripper: majority closed)."""
     length = int(np.median([len(d.joints) for d in demos]))
-    phase = np.linspace(0.0, 1.0, length)
-
-    def resampled(values: np.ndarray) -> np.ndarray:
-        source = np.linspace(0.0, 1.0, len(values))
-        return np.stack([np.interp(phase, source, column) for column in np.atleast_2d(values.T)], axis=1)
-
-    joints = np.mean([resampled(d.joints) for d in demos], axis=0)
-    gripper = np.mean([resampled(d.gripper[:, None])[:, 0] for d in demos], axis=0)
+    joints = np.mean([resample_to(d.joints, length) for d in demos], axis=0)
+    gripper = np.mean([resample_to(d.gripper, length) for d in demos], axis=0)
     gripper = (gripper > GRIPPER_CLOSED_ABOVE).astype(np.float64)
     return Demonstration("mean", float(np.mean([d.position_value for d in demos])), joints, gripper,
                          demos[0].rate_hz)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from augment.resample import interpolate_linear, speed_positions
+from augment.resample import interpolate_linear, resample_to, speed_positions
 from train.eval.errors import EvalError
 
 TIME_SCALES = (0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6)  # paper 002, Sec. II-D and Table III
@@ -40,7 +40,7 @@ class ErrorRow:
 
 def resampled(values: np.ndarray, points: int = RESAMPLED_POINTS) -> np.ndarray:
     """(T, D) -> (points, D), linear in time over the whole trajectory."""
-    return interpolate_linear(values, np.linspace(0.0, len(values) - 1.0, points))
+    return resample_to(values, points)
 
 
 def trajectory_error(recorded: np.ndarray, generated: np.ndarray, points: int = RESAMPLED_POINTS) -> float:
