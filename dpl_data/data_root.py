@@ -1,4 +1,4 @@
-"""Where datasets live by default: the data root, and the dataset written last under it.
+"""Where datasets and runs live by default: the data root, the dataset written last under it, the runs root.
 
 Commands that take an optional DATASET (`dpl augment`, `dpl segment`,
 `dpl calibrate-stereo`) use the one whose manifest changed last under the data
@@ -17,8 +17,17 @@ DATA_ROOT_ENV = "DPL_DATA"
 DEFAULT_DATA_ROOT = Path("data")
 
 
+RUNS_ROOT_ENV = "DPL_RUNS"
+DEFAULT_RUNS_ROOT = Path("runs")
+
+
 def data_root() -> Path:
     return Path(os.environ.get(DATA_ROOT_ENV) or DEFAULT_DATA_ROOT)
+
+
+def runs_root() -> Path:
+    """Where `dpl train`, `dpl eval` and `dpl reproduce` put their run directories (`./runs` or `$DPL_RUNS`)."""
+    return Path(os.environ.get(RUNS_ROOT_ENV) or DEFAULT_RUNS_ROOT)
 
 
 def latest_dataset(root: Path | None = None) -> Path:

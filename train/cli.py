@@ -15,6 +15,7 @@ from typing import Annotated, Any
 
 import typer
 
+from dpl_data.data_root import data_root, runs_root
 from train.errors import TrainError
 
 app = typer.Typer(help="Train a model (qdm, lstm, ...) on a dataset into a run directory.",
@@ -36,14 +37,6 @@ SeedOpt = Annotated[int, typer.Option("--seed", help="initialization, shuffling 
 EveryOpt = Annotated[int, typer.Option("--checkpoint-every", help="epochs between checkpoint.pt writes")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="auto | cpu | cuda")]
 ThreadsOpt = Annotated[int | None, typer.Option("--threads", help="torch CPU threads (default: the model's)")]
-
-
-def data_root() -> Path:
-    return Path(os.environ.get("DPL_DATA", "data"))
-
-
-def runs_root() -> Path:
-    return Path(os.environ.get("DPL_RUNS", "runs"))
 
 
 def run_training(model: str, config_values: dict[str, Any], data: Path | None, epochs: int | None, quick: bool,

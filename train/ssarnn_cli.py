@@ -14,6 +14,7 @@ from typing import Annotated
 
 import typer
 
+from dpl_data.data_root import data_root
 from train.cli import (
     BatchOpt,
     DataOpt,
@@ -27,7 +28,6 @@ from train.cli import (
     SeedOpt,
     ThreadsOpt,
     app,
-    data_root,
     run_training,
 )
 from train.errors import TrainError

@@ -14,6 +14,7 @@ from typing import Annotated
 
 import typer
 
+from dpl_data.data_root import runs_root
 from train.eval.errors import EvalError
 
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
@@ -60,7 +61,7 @@ def eval_command(
     else:
         recipe = ControllerRecipe(baseline=baseline, data=data)
         task = _data_task(baseline, data, task)
-        out = out or Path("runs") / f"eval-{baseline}-{task}"
+        out = out or runs_root() / f"eval-{baseline}-{task}"
     if task not in TASK_POSITIONS:
         raise EvalError(f"unknown task {task!r}; tasks: {', '.join(TASK_POSITIONS)}")
     chosen = tuple(p.strip() for p in (positions or TASK_POSITIONS[task]).split(",") if p.strip())
@@ -152,6 +153,6 @@ def reproduce_command(
         raise EvalError(f"dpl reproduce {paper}: not built yet; only lstm (paper 002) is")
     from train.eval.reproduce import reproduce_lstm
 
-    report = reproduce_lstm(out or Path("runs") / f"reproduce-{paper}{'-quick' if quick else ''}", quick,
+    report = reproduce_lstm(out or runs_root() / f"reproduce-{paper}{'-quick' if quick else ''}", quick,
                             say=lambda line: typer.echo(line, err=True))
     typer.echo(f"wrote {report}")
