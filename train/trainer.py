@@ -137,6 +137,10 @@ def _start_process(spec: ModelSpec, options: TrainOptions) -> tuple[int, int, to
     threads = options.threads or spec.cpu_threads
     if device.type == "cpu" and threads:
         torch.set_num_threads(threads)
+    if device.type == "cpu":
+        # Subnormal floats (from softmax tails and decaying Adam moments) run 4-6x slower on x86:
+        # a qdm run went from 3 s to 20-37 s an epoch after ~850 epochs until they were flushed to zero.
+        torch.set_flush_denormal(True)
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     return rank, world, device
