@@ -4,11 +4,18 @@ Fit: every training episode, min-max normalized and resampled to `samples`
 points of phase 0..1 (paper 002 resamples to T = 100), gives ProMP weights by
 ridge regression (`ProMP.weights`); their mean and covariance are the joint
 distribution over the 6 human and 7 robot dimensions. Prediction: condition
-that distribution on observed human positions (`ProMP.condition_position`, once
-per observed point, with the robot dimensions left free by a huge variance)
-and read the robot's mean trajectory. The fitted distribution is stored as the
-buffers of a module, so it goes through the same run directory, checkpoint
-checks and `load_policy` as the networks.
+that distribution on observed human positions (Gaussian conditioning on all
+observed points at once, eqs. (5), (6) of Paraschos et al. as
+`ProMP.condition_position` does one point at a time) and read the robot's
+mean trajectory at the phases asked for. The fitted distribution is stored as
+the buffers of a module, so it goes through the same run directory,
+checkpoint checks and `load_policy` as the networks.
+
+The basis is evaluated point by point (`ProMP._rbfs_1d_point`): the library's
+sequence functions (`mean_trajectory`, `trajectory_from_weights`) rescale the
+query times so that the last one is phase 1, which turned a look-ahead over
+phases 0.05..0.12 into 0.42..1.0 and sent the closed-loop arm far past the
+handover point.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 import torch
 from movement_primitives.promp import ProMP
 from torch import nn
@@ -31,7 +39,6 @@ from train.models.spec import ModelSpec, Sample
 from train.run_dir import BEST, CHECKPOINT, METRICS, RUN_FORMAT, save_checkpoint, write_run_files
 
 HUMAN_DIMS, ROBOT_DIMS = 6, 7
-FREE_VARIANCE = 1e6  # conditioning variance of the robot dimensions: not observed
 
 
 @dataclass
@@ -82,6 +89,16 @@ class PrompModel(nn.Module):
         return ProMP(HUMAN_DIMS + ROBOT_DIMS, self.config.weights_per_dim).from_weight_distribution(
             self.weight_mean.numpy(), self.weight_cov.numpy())
 
+    def basis(self, phases: np.ndarray) -> np.ndarray:
+        """(N,) phases in [0, 1] -> (N, K) the library's normalized radial basis at exactly those phases."""
+        promp = ProMP(1, self.config.weights_per_dim)
+        return np.stack([promp._rbfs_1d_point(float(t)) for t in np.clip(phases, 0.0, 1.0)])
+
+    def trajectory(self, weights: np.ndarray, phases: np.ndarray) -> np.ndarray:
+        """(N, 13) normalized human + robot positions of weight vector `weights` at `phases`."""
+        k = self.config.weights_per_dim
+        return self.basis(phases) @ weights.reshape(HUMAN_DIMS + ROBOT_DIMS, k).T
+
     def fit(self, samples: list[Sample]) -> None:
         promp = ProMP(HUMAN_DIMS + ROBOT_DIMS, self.config.weights_per_dim)
         grid = np.linspace(0, 1, self.config.samples)
@@ -94,19 +111,29 @@ class PrompModel(nn.Module):
         self.weight_mean.copy_(torch.from_numpy(weights.mean(0)))
         self.weight_cov.copy_(torch.from_numpy(cov + self.config.regularization * np.eye(len(cov))))
 
+    def conditioned_weights(self, human: np.ndarray, phases: np.ndarray) -> np.ndarray:
+        """The weight mean given human positions (T, 6) [m] observed at `phases` (T,), `conditioning_points`
+        of them evenly spaced (the robot's dimensions are not observed)."""
+        picks = np.unique(np.linspace(0, len(human) - 1, self.config.conditioning_points).round().astype(int))
+        observed = self.range.apply(np.concatenate([human[picks], np.zeros((len(picks), ROBOT_DIMS))], axis=1))
+        k = self.config.weights_per_dim
+        mean, cov = self.weight_mean.numpy(), self.weight_cov.numpy()
+        human_w = slice(0, HUMAN_DIMS * k)  # the weights are ordered dimension by dimension, human first
+        # H maps the human weights to the observations, ordered dimension by dimension: (6 P, 6 K).
+        H = np.kron(np.eye(HUMAN_DIMS), self.basis(phases[picks]))
+        y = np.asarray(observed[:, :HUMAN_DIMS], np.float64).T.reshape(-1)
+        S = H @ cov[human_w, human_w] @ H.T + self.config.observation_std**2 * np.eye(len(y))
+        gain = cov[:, human_w] @ H.T  # (13 K, 6 P)
+        # scipy, not np.linalg: with torch loaded, numpy's solve took 113 ms here against 0.15 ms
+        return mean + gain @ scipy.linalg.solve(S, y - H @ mean[human_w], assume_a="pos")
+
     def predict(self, human: np.ndarray, phase_end: float = 1.0, out_phase: np.ndarray | None = None) -> np.ndarray:
         """Robot joints [rad] at `out_phase` (default: the observed frames) given human (T, 6) [m] observed
         over phase 0..phase_end."""
-        observed = self.range.apply(np.concatenate([human, np.zeros((len(human), ROBOT_DIMS))], axis=1))
         phases = np.linspace(0.0, phase_end, len(human))
-        picks = np.unique(np.linspace(0, len(human) - 1, self.config.conditioning_points).round().astype(int))
-        variance = np.r_[np.full(HUMAN_DIMS, self.config.observation_std**2), np.full(ROBOT_DIMS, FREE_VARIANCE)]
-        promp = self.promp()
-        for k in picks:
-            promp = promp.condition_position(observed[k], np.diag(variance), t=phases[k], t_max=1.0)
-        out_phase = phases if out_phase is None else out_phase
-        joint = promp.mean_trajectory(np.clip(out_phase, 0.0, 1.0))
-        return self.range.invert(joint)[:, HUMAN_DIMS:]
+        weights = self.conditioned_weights(human, phases)
+        out_phase = phases if out_phase is None else np.asarray(out_phase, np.float64)
+        return self.range.invert(self.trajectory(weights, out_phase))[:, HUMAN_DIMS:]
 
 
 def train_promp(data: Path, out: Path, config: PrompConfig) -> Path:
@@ -137,13 +164,17 @@ def train_promp(data: Path, out: Path, config: PrompConfig) -> Path:
 
 
 class PrompPolicy:
-    """The ProMP policy: the human's positions so far in, the robot's joints for the next `horizon` steps out.
+    """The ProMP policy: one human frame per step in (50 Hz, every frame), the robot's joints for the next
+    `horizon` frames out (default 1: the answer is recomputed each frame from all the frames seen so far).
 
     The phase is the frame count over the training episodes' mean length (the
-    ProMP knows no time); the answer is recomputed from all frames seen so far.
+    ProMP knows no time): frame i is phase i / (mean_length - 1), and it holds
+    at 1 past the mean length. So `step` must see every frame of the episode,
+    as the demonstrations had them; a horizon of H > 1 still sees only every
+    H-th frame in the closed loop and the phase runs H times too slowly.
     """
 
-    def __init__(self, model: PrompModel, config: PrompConfig, horizon: int = 10) -> None:
+    def __init__(self, model: PrompModel, config: PrompConfig, horizon: int = 1) -> None:
         self.model, self.config, self.horizon = model, config, horizon
         self.names = [f"joint_{i}" for i in range(ROBOT_DIMS)]
         self.reset()
@@ -152,11 +183,12 @@ class PrompPolicy:
         self.seen: list[np.ndarray] = []
 
     def step(self, obs: dict[str, Any]) -> np.ndarray:
+        """obs: obs/human/palm (3,), obs/human/elbow (3,) [m] -> (horizon, 7) joints [rad] for the next frames."""
         self.seen.append(np.concatenate([np.asarray(obs[n], np.float64).reshape(-1) for n in INPUT_STREAMS]))
         span = max(self.model.mean_length - 1, 1.0)
         now = (len(self.seen) - 1) / span
         ahead = now + np.arange(1, self.horizon + 1) / span
-        return self.model.predict(np.stack(self.seen), phase_end=min(now, 1.0), out_phase=ahead)
+        return self.model.predict(np.stack(self.seen), phase_end=now, out_phase=ahead)
 
 
 def _not_gradient_trained(*_: Any, **__: Any) -> Any:
