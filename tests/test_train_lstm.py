@@ -77,15 +77,21 @@ def test_overlapping_windows_average_frame_by_frame():
     assert averaged[5].tolist() == (truth[5] + 2).tolist()
 
 
-def test_the_policy_keeps_the_last_nx_frames_and_answers_the_next_ny_joints(handover_data, tmp_path):
+def test_the_policy_sees_every_frame_and_answers_the_joints_of_the_newest(handover_data, tmp_path):
+    # A window's outputs are the joints of its own frames; before, the 10 rows went out as the next 10
+    # commands, so the closed loop showed the policy every 10th frame and sent it the past.
+    from train.eval.policy_controller import PolicyController
+    from train.eval.trial import TrialSpec
+
     _train(handover_data, tmp_path / "run", epochs=1)
     policy = load_policy(tmp_path / "run")
     with Dataset(handover_data).open_episode(0) as episode:
         palm, elbow = episode["obs/human/palm"], episode["obs/human/elbow"]
-    policy.reset()
+    controller = PolicyController(policy, "lstm")
+    controller.start(None, TrialSpec("handover", "1", command_hz=50.0, camera_fps=50.0))
     for t in range(15):
-        out = policy.step({"obs/human/palm": palm[t], "obs/human/elbow": elbow[t]})
-    assert out.shape == (10, 7) and policy.horizon == 10
+        command = controller.act({"obs/human/palm": palm[t], "obs/human/elbow": elbow[t]}, t / 50.0, True)
+    assert controller.inferences == 15 and policy.horizon == 1
     human = np.concatenate([palm, elbow], axis=1)[5:15]
     expected = predict_trajectory(policy.network, human, LSTMConfig())  # the same window, offline
-    np.testing.assert_allclose(out, expected, atol=1e-5)
+    np.testing.assert_allclose(command.joints, expected[-1], atol=1e-5)

@@ -131,15 +131,21 @@ def average_windows(windows: np.ndarray, starts: np.ndarray, length: int, offset
 
 
 class LSTMPolicy:
-    """The lstm policy: the human's palm and elbow each step in, the robot's joints for the next n_y frames out.
+    """The lstm policy: the human's palm and elbow every frame in (50 Hz), the robot's joints for that frame out.
 
-    Its state is the last n_x human frames (the first frame repeated until there are n_x).
-    Online the inputs are not filtered (the offline Gaussian looks into the future).
+    Its state is the last n_x human frames (the first frame repeated until there are n_x). A window's n_y
+    outputs are the joints of its own last n_y frames (paper 002's windows cover the same frames), so only
+    the last row is about now: the horizon is 1, and the policy sees every frame as in training (paper 002
+    generates a new sequence every 20 ms). A 10-row plan had fed it every 10th frame and sent the joints of
+    the past 10 frames as the next 10 commands. Online the inputs are not filtered (the offline Gaussian
+    looks into the future).
     """
+
+    horizon = 1
 
     def __init__(self, network: nn.Module, config: LSTMConfig, normalization: dict[str, Any]) -> None:
         self.network, self.config = network.eval(), config
-        self.names, self.horizon = [f"joint_{i}" for i in range(network.targets_scale.numel())], config.ny
+        self.names = [f"joint_{i}" for i in range(network.targets_scale.numel())]
         self.reset()
 
     def reset(self) -> None:
@@ -147,14 +153,14 @@ class LSTMPolicy:
 
     @torch.no_grad()
     def step(self, obs: dict[str, Any]) -> np.ndarray:
-        """obs: obs/human/palm (3,), obs/human/elbow (3,) -> (n_y, 7) joints [rad]."""
+        """obs: obs/human/palm (3,), obs/human/elbow (3,) -> (1, 7) joints [rad] of this frame."""
         frame = np.concatenate([np.asarray(obs[name], np.float32).reshape(-1) for name in INPUT_STREAMS])
         while len(self.window) < self.config.nx - 1:
             self.window.append(frame)
         self.window.append(frame)
         net = self.network
         x = torch.from_numpy(np.stack(self.window))[None] * net.inputs_scale + net.inputs_offset
-        return _denormalize(net, net(x)[0].numpy())
+        return _denormalize(net, net(x)[0, -1:].numpy())
 
 
 def make_policy(network: nn.Module, config: LSTMConfig, normalization: dict[str, Any]) -> LSTMPolicy:
