@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from dpl_data.dataset import Dataset
 from tests.train_datasets import record_dataset
@@ -12,6 +13,15 @@ from train.baselines.promp import ROBOT_DIMS, PrompConfig, train_promp
 from train.policy import load_policy
 
 HELD_OUT_SEED = 50
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """One torch thread, as dpl eval's trial workers run (two threads waited on each other 5x longer here)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")
@@ -89,6 +99,23 @@ def test_the_closed_loop_controller_follows_the_held_out_demonstration_frame_by_
     assert max(errors.values()) < 0.2  # measured 0.135 (task 1), 0.097 (task 3); before 1.59 and 3.93
 
 
+def test_the_phase_estimate_finds_the_speed_of_a_held_out_human_played_slower_or_faster(promp_run):
+    from augment.resample import interpolate_linear, speed_positions
+
+    run, held_out = promp_run
+    model = load_policy(run).model
+    human, _ = _held_out(held_out, 0)
+    estimates = {}  # speed -> (half way, at the end)
+    for speed in (0.5, 1.0, 1.5):
+        played = interpolate_linear(human, speed_positions(len(human), speed))
+        estimates[speed] = [model.estimate_speed(played[:n]) for n in (len(played) // 2, len(played))]
+    print(f"estimated (half way, at the end): {estimates}")
+    # relative to the 1x estimate: this person's reach is not the mean training episode's length
+    for speed in (0.5, 1.5):
+        for estimate, at_one in zip(estimates[speed], estimates[1.0], strict=True):
+            assert abs(estimate / at_one - speed) <= 0.15 * speed  # measured 0.6 / 1.1-1.2 and 1.6 / 1.1-1.2
+
+
 @pytest.mark.slow
 def test_the_promp_policy_hands_over_in_closed_loop_at_held_out_trials(promp_run):
     from teleop.scenes import make_scene
@@ -99,10 +126,11 @@ def test_the_promp_policy_hands_over_in_closed_loop_at_held_out_trials(promp_run
     scene = make_scene("handover")
     controller = PolicyController(load_policy(run), "promp")
     distances = []
-    for task in ("1", "2", "3"):
+    for task, speed in (("1", 1.0), ("2", 1.0), ("3", 1.0), ("1", 0.5), ("3", 1.5)):
         result = run_trial(scene, controller, TrialSpec("handover", task, seed=HELD_OUT_SEED, command_hz=50.0,
-                                                        camera_fps=50.0))
-        print(f"task {task}: success {result.success}, hand-to-palm {100 * result.handover_distance_m:.1f} cm")
+                                                        camera_fps=50.0, speed=speed))
+        print(f"task {task} at {speed}x: success {result.success}, hand-to-palm "
+              f"{100 * result.handover_distance_m:.1f} cm, lead {result.arrival_lead_s}")
         distances.append(result.handover_distance_m)
         assert result.success  # the scene's 10 cm
-    assert np.mean(distances) < 0.08  # measured 6.6, 4.2, 8.1 cm (the expert: 4.3 cm); before: 91 cm at task 1
+    assert np.mean(distances) < 0.08  # measured 4.8, 0.9, 4.3, 4.8, 5.2 cm (the expert: 4.3); before: 91 at task 1

@@ -6,7 +6,8 @@ ridge regression (`ProMP.weights`); their mean and covariance are the joint
 distribution over the 6 human and 7 robot dimensions. Prediction: condition
 that distribution on observed human positions (Gaussian conditioning on all
 observed points at once, eqs. (5), (6) of Paraschos et al. as
-`ProMP.condition_position` does one point at a time) and read the robot's
+`ProMP.condition_position` does one point at a time; numpy's solve took
+113 ms with torch loaded, so the algebra is torch's) and read the robot's
 mean trajectory at the phases asked for. The fitted distribution is stored as
 the buffers of a module, so it goes through the same run directory,
 checkpoint checks and `load_policy` as the networks.
@@ -25,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 import torch
 from movement_primitives.promp import ProMP
 from torch import nn
@@ -39,6 +39,8 @@ from train.models.spec import ModelSpec, Sample
 from train.run_dir import BEST, CHECKPOINT, METRICS, RUN_FORMAT, save_checkpoint, write_run_files
 
 HUMAN_DIMS, ROBOT_DIMS = 6, 7
+SPEED_CANDIDATES = np.round(np.arange(0.4, 1.61, 0.1), 2)  # the human time scales the phase estimate tries
+# (paper 002's test scales 0.4x-1.6x, Table III, in steps of 0.1)
 
 
 @dataclass
@@ -111,21 +113,51 @@ class PrompModel(nn.Module):
         self.weight_mean.copy_(torch.from_numpy(weights.mean(0)))
         self.weight_cov.copy_(torch.from_numpy(cov + self.config.regularization * np.eye(len(cov))))
 
-    def conditioned_weights(self, human: np.ndarray, phases: np.ndarray) -> np.ndarray:
-        """The weight mean given human positions (T, 6) [m] observed at `phases` (T,), `conditioning_points`
-        of them evenly spaced (the robot's dimensions are not observed)."""
+    def _human_observation(self, human: np.ndarray, phases: np.ndarray) -> tuple[torch.Tensor, ...]:
+        """`conditioning_points` evenly spaced frames of human (T, 6) [m] at `phases` (T,) as (H, y, S): the map
+        from the human weights to them (6 P, 6 K), their normalized values (6 P,), and their covariance under
+        the prior (6 P, 6 P). Both ordered dimension by dimension, as the library orders the weights.
+        In torch (float64): it keeps to the threads it is given, where numpy's BLAS on this shared machine
+        took from 0.05 to 60 ms for the same product."""
         picks = np.unique(np.linspace(0, len(human) - 1, self.config.conditioning_points).round().astype(int))
         observed = self.range.apply(np.concatenate([human[picks], np.zeros((len(picks), ROBOT_DIMS))], axis=1))
-        k = self.config.weights_per_dim
-        mean, cov = self.weight_mean.numpy(), self.weight_cov.numpy()
-        human_w = slice(0, HUMAN_DIMS * k)  # the weights are ordered dimension by dimension, human first
-        # H maps the human weights to the observations, ordered dimension by dimension: (6 P, 6 K).
-        H = np.kron(np.eye(HUMAN_DIMS), self.basis(phases[picks]))
-        y = np.asarray(observed[:, :HUMAN_DIMS], np.float64).T.reshape(-1)
-        S = H @ cov[human_w, human_w] @ H.T + self.config.observation_std**2 * np.eye(len(y))
-        gain = cov[:, human_w] @ H.T  # (13 K, 6 P)
-        # scipy, not np.linalg: with torch loaded, numpy's solve took 113 ms here against 0.15 ms
-        return mean + gain @ scipy.linalg.solve(S, y - H @ mean[human_w], assume_a="pos")
+        H = torch.kron(torch.eye(HUMAN_DIMS, dtype=torch.float64), torch.from_numpy(self.basis(phases[picks])))
+        y = torch.from_numpy(np.asarray(observed[:, :HUMAN_DIMS], np.float64).T.reshape(-1))
+        human_w = self._human_weights()
+        S = H @ self.weight_cov[human_w, human_w] @ H.T
+        return H, y, S + self.config.observation_std**2 * torch.eye(len(y), dtype=torch.float64)
+
+    def _human_weights(self) -> slice:
+        return slice(0, HUMAN_DIMS * self.config.weights_per_dim)  # dimension by dimension, the human first
+
+    def conditioned_weights(self, human: np.ndarray, phases: np.ndarray) -> np.ndarray:
+        """The weight mean given human positions (T, 6) [m] observed at `phases` (T,) (the robot's dimensions
+        are not observed)."""
+        H, y, S = self._human_observation(human, phases)
+        human_w = self._human_weights()
+        gain = self.weight_cov[:, human_w] @ H.T  # (13 K, 6 P)
+        residual = y - H @ self.weight_mean[human_w]
+        correction = torch.cholesky_solve(residual[:, None], torch.linalg.cholesky(S))[:, 0]
+        return (self.weight_mean + gain @ correction).numpy()
+
+    def estimate_speed(self, human: np.ndarray) -> float:
+        """The human's time scale (of SPEED_CANDIDATES) under which frames (T, 6) [m], one every 1/50 s from
+        the start, are most likely under the prior: frame i is at phase i * speed / (mean_length - 1).
+        All candidates in one batch of torch calls (a loop of 13 cost 13 ms a frame)."""
+        span = max(self.mean_length - 1, 1.0)
+        picks = np.unique(np.linspace(0, len(human) - 1, self.config.conditioning_points).round().astype(int))
+        phases = picks[None, :] * SPEED_CANDIDATES[:, None] / span  # (C, P)
+        basis = torch.from_numpy(self.basis(phases.reshape(-1)).reshape(*phases.shape, -1))  # (C, P, K)
+        H = torch.stack([torch.kron(torch.eye(HUMAN_DIMS, dtype=torch.float64), b) for b in basis])  # (C, 6P, 6K)
+        _, y, _ = self._human_observation(human, np.zeros(len(human)))  # the observed values do not depend on phase
+        human_w = self._human_weights()
+        S = H @ self.weight_cov[human_w, human_w] @ H.transpose(1, 2)
+        S = S + self.config.observation_std**2 * torch.eye(len(y), dtype=torch.float64)
+        factor = torch.linalg.cholesky(S)
+        residual = (y - H @ self.weight_mean[human_w])[..., None]  # (C, 6P, 1)
+        mahalanobis = (residual * torch.cholesky_solve(residual, factor)).sum((1, 2))
+        log_likelihood = -0.5 * mahalanobis - torch.log(torch.diagonal(factor, dim1=1, dim2=2)).sum(1)
+        return float(SPEED_CANDIDATES[int(torch.argmax(log_likelihood))])
 
     def predict(self, human: np.ndarray, phase_end: float = 1.0, out_phase: np.ndarray | None = None) -> np.ndarray:
         """Robot joints [rad] at `out_phase` (default: the observed frames) given human (T, 6) [m] observed
@@ -167,11 +199,11 @@ class PrompPolicy:
     """The ProMP policy: one human frame per step in (50 Hz, every frame), the robot's joints for the next
     `horizon` frames out (default 1: the answer is recomputed each frame from all the frames seen so far).
 
-    The phase is the frame count over the training episodes' mean length (the
-    ProMP knows no time): frame i is phase i / (mean_length - 1), and it holds
-    at 1 past the mean length. So `step` must see every frame of the episode,
-    as the demonstrations had them; a horizon of H > 1 still sees only every
-    H-th frame in the closed loop and the phase runs H times too slowly.
+    The ProMP knows phase, not time. Frame i is at phase i * speed / (mean_length - 1), with the human's
+    speed estimated each frame as the most likely of SPEED_CANDIDATES given the frames seen (the phase
+    estimate of paper 002's baseline, Maeda et al.); past phase 1 the robot holds the end. So `step` must
+    see every frame, as the demonstrations had them: with a horizon of H > 1 the closed loop shows it
+    only every H-th frame and the phase runs H times too slowly.
     """
 
     def __init__(self, model: PrompModel, config: PrompConfig, horizon: int = 1) -> None:
@@ -181,14 +213,16 @@ class PrompPolicy:
 
     def reset(self) -> None:
         self.seen: list[np.ndarray] = []
+        self.speed = 1.0  # the last estimate of the human's time scale
 
     def step(self, obs: dict[str, Any]) -> np.ndarray:
         """obs: obs/human/palm (3,), obs/human/elbow (3,) [m] -> (horizon, 7) joints [rad] for the next frames."""
         self.seen.append(np.concatenate([np.asarray(obs[n], np.float64).reshape(-1) for n in INPUT_STREAMS]))
-        span = max(self.model.mean_length - 1, 1.0)
-        now = (len(self.seen) - 1) / span
-        ahead = now + np.arange(1, self.horizon + 1) / span
-        return self.model.predict(np.stack(self.seen), phase_end=now, out_phase=ahead)
+        human = np.stack(self.seen)
+        self.speed = self.model.estimate_speed(human)
+        per_frame = self.speed / max(self.model.mean_length - 1, 1.0)
+        now = (len(human) - 1) * per_frame
+        return self.model.predict(human, phase_end=now, out_phase=now + np.arange(1, self.horizon + 1) * per_frame)
 
 
 def _not_gradient_trained(*_: Any, **__: Any) -> Any:
