@@ -47,7 +47,7 @@ def test_the_papers_other_window_lengths_train(handover_data, tmp_path, nx, ny):
     rows = _train(handover_data, tmp_path / "run", epochs=2, nx=nx, ny=ny)
     assert rows[-1]["train_loss"] < rows[0]["train_loss"]
     assert load_policy(tmp_path / "run").step({"obs/human/palm": np.zeros(3), "obs/human/elbow": np.zeros(3)}
-                                              ).shape == (ny, 7)
+                                              ).shape == (1, 7)  # the newest frame's joints, whatever n_y
 
 
 def test_one_episode_overfits_and_its_averaged_trajectory_follows_the_joints(tmp_path, handover_data):
