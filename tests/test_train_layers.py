@@ -8,8 +8,16 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from torch import nn
 
-from train.layers import FlatLSTM, HierarchicalLSTM, InverseSpatialSoftmax, SoftmaxTransform, SpatialSoftmax
+from train.layers import (
+    ConvTranspose2dAsConv,
+    FlatLSTM,
+    HierarchicalLSTM,
+    InverseSpatialSoftmax,
+    SoftmaxTransform,
+    SpatialSoftmax,
+)
 
 
 def _blob_maps(height: int, width: int, centres: list[tuple[float, float]], sigma_px: float = 1.5) -> torch.Tensor:
@@ -112,3 +120,23 @@ def test_flat_lstm_shares_one_state_over_all_modalities():
     lstm = FlatLSTM([10, 3], 100)
     outputs, state = lstm([torch.randn(4, 10), torch.randn(4, 3)], lstm.initial_state(4))
     assert outputs[0] is outputs[1] and outputs[0].shape == (4, 100) and len(state) == 1
+
+
+@pytest.mark.parametrize(("kernel", "padding"), [(3, 1), (3, 0), (5, 2), (1, 0)])
+def test_transposed_convolution_as_a_convolution_computes_what_conv_transpose2d_does(kernel, padding):
+    """Same parameters (a checkpoint of nn.ConvTranspose2d loads), the same outputs and gradients, in float64."""
+    torch.manual_seed(0)
+    reference = nn.ConvTranspose2d(5, 7, kernel, padding=padding).double()
+    layer = ConvTranspose2dAsConv(5, 7, kernel, padding=padding).double()
+    layer.load_state_dict(reference.state_dict(), strict=True)
+    x = torch.randn(2, 5, 9, 11, dtype=torch.float64, requires_grad=True)
+    outputs = [module(x) for module in (reference, layer)]
+    grads = [torch.autograd.grad(y.pow(2).sum(), [x, m.weight, m.bias])
+             for y, m in zip(outputs, (reference, layer), strict=True)]
+    assert outputs[1].shape == outputs[0].shape and torch.allclose(outputs[1], outputs[0], rtol=1e-12, atol=1e-12)
+    assert all(torch.allclose(a, b, rtol=1e-12, atol=1e-12) for a, b in zip(*grads, strict=True))
+
+
+def test_transposed_convolution_as_a_convolution_refuses_padding_beyond_the_kernel():
+    with pytest.raises(ValueError, match="padding 2"):
+        ConvTranspose2dAsConv(3, 4, 2, padding=2)

@@ -1,7 +1,10 @@
-"""Layers shared by the models: attention points, heatmaps, the softmax transformation, hierarchical LSTM."""
+"""Layers shared by the models: attention points, heatmaps, the softmax transformation, hierarchical LSTM,
+and a stride-1 transposed convolution run as a convolution."""
 
+from train.layers.conv_transpose import ConvTranspose2dAsConv
 from train.layers.hierarchical_lstm import FlatLSTM, HierarchicalLSTM
 from train.layers.softmax_transform import SoftmaxTransform
 from train.layers.spatial_softmax import InverseSpatialSoftmax, SpatialSoftmax
 
-__all__ = ["FlatLSTM", "HierarchicalLSTM", "InverseSpatialSoftmax", "SoftmaxTransform", "SpatialSoftmax"]
+__all__ = ["ConvTranspose2dAsConv", "FlatLSTM", "HierarchicalLSTM", "InverseSpatialSoftmax", "SoftmaxTransform",
+           "SpatialSoftmax"]

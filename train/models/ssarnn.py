@@ -18,10 +18,13 @@ overlap window (0 = the window's first column, 1 = its last), so the same scene
 point at the towel's depth has the same x in both images: that is what the
 disparity losses (eq. 6-11) compare. Mono runs use the whole image as the window.
 
-Training is teacher-forced full-sequence BPTT; the CNN encoder runs over all
-frames of a batch in one call and the decoder over all steps in one call
-(`frame_by_frame=True` runs them inside the time loop instead, the reference of
-bench/train.py).
+Training is teacher-forced full-sequence BPTT. Only the LSTMs run inside the time
+loop: the attention-point CNN runs over all frames of a batch before it, the
+feature CNN, heatmaps and decoder over all steps after it, in calls of
+`cnn_chunk` frames (`frame_by_frame=True` runs them inside the time loop instead,
+the reference of bench/train_ssarnn.py). The convolutions run in channels-last
+memory and the decoder's transposed convolutions as the convolutions they equal
+(`ConvTranspose2dAsConv`): the same math and parameters, measured faster on CPU.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ import torch
 from torch import nn
 
 from train.errors import TrainError
-from train.layers import FlatLSTM, HierarchicalLSTM, InverseSpatialSoftmax
+from train.layers import ConvTranspose2dAsConv, FlatLSTM, HierarchicalLSTM, InverseSpatialSoftmax
 from train.layers.spatial_softmax import pixel_grid
 
 JOINT_DIMS = 9  # paper 001, Sec. IV-A: 8 arm joints and the gripper
@@ -125,30 +128,51 @@ class Windows(nn.Module):
         return torch.stack([x, points[..., 1]], dim=-1)
 
 
+def _channels_last(images: torch.Tensor) -> torch.Tensor:
+    """(N, ch, H, W) in channels-last memory (a no-op when it already is): oneDNN's convolutions run
+    forward and backward about 1.7x faster than in the default layout (measured, 64 x 64 images)."""
+    return images.contiguous(memory_format=torch.channels_last)
+
+
 class StereoEncoder(nn.Module):
     """(N, C, 3, H, W) images in [0, 1] -> points (N, C, K, 2) in window coordinates, features (N, C, K, H, W).
 
     One CNN for every camera (the weights are shared); each camera's softmax sees only its window's columns.
+    `attend` and `describe` compute the two halves apart: training needs the points of every frame before the
+    time loop, the features only after it, with the decoder.
     """
 
     def __init__(self, config: SSARNNConfig, windows: Windows) -> None:
         super().__init__()
         a, b, k = *config.channels, config.points
-        self.points = nn.Sequential(nn.Conv2d(3, a, 3, padding=1), nn.LeakyReLU(), nn.Conv2d(a, b, 3, padding=1),
-                                    nn.LeakyReLU(), nn.Conv2d(b, k, 3, padding=1))
-        self.features = nn.Sequential(nn.Conv2d(3, a, 3, padding=1), nn.LeakyReLU(), nn.Conv2d(a, b, 3, padding=1),
-                                      nn.LeakyReLU(), nn.Conv2d(b, k, 3, padding=1), nn.LeakyReLU())
+        # in-place activations: a convolution's backward needs its input, not its output, so the output can be
+        # overwritten; that halves the feature maps kept for the backward pass
+        self.points = nn.Sequential(nn.Conv2d(3, a, 3, padding=1), nn.LeakyReLU(inplace=True),
+                                    nn.Conv2d(a, b, 3, padding=1), nn.LeakyReLU(inplace=True),
+                                    nn.Conv2d(b, k, 3, padding=1))
+        self.features = nn.Sequential(nn.Conv2d(3, a, 3, padding=1), nn.LeakyReLU(inplace=True),
+                                      nn.Conv2d(a, b, 3, padding=1), nn.LeakyReLU(inplace=True),
+                                      nn.Conv2d(b, k, 3, padding=1), nn.LeakyReLU(inplace=True))
         self.windows, self.temperature = windows, config.temperature
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.attend(images), self.describe(images)
+
+    def attend(self, images: torch.Tensor) -> torch.Tensor:
+        """(N, C, 3, H, W) -> attention points (N, C, K, 2) in window coordinates."""
         n, c, _, h, w = images.shape
-        flat = images.reshape(n * c, 3, h, w)  # both cameras through one CNN call
-        maps = self.points(flat).view(n, c, -1, h, w) / self.temperature
-        maps = maps.masked_fill(~self.windows.mask[None, :, None, None, :], float("-inf"))
+        flat = _channels_last(images.reshape(n * c, 3, h, w))  # both cameras through one CNN call
+        maps = self.points(flat).contiguous().view(n, c, -1, h, w) / self.temperature
+        maps = maps.masked_fill_(~self.windows.mask[None, :, None, None, :], float("-inf"))
         weights = torch.softmax(maps.flatten(-2), dim=-1).view_as(maps)
         x, y = pixel_grid(h, w, images.device, images.dtype)
         image_points = torch.stack([(weights.sum(-2) * x).sum(-1), (weights.sum(-1) * y).sum(-1)], dim=-1)
-        return self.windows.to_window(image_points), self.features(flat).view(n, c, -1, h, w)
+        return self.windows.to_window(image_points)
+
+    def describe(self, images: torch.Tensor) -> torch.Tensor:
+        """(N, C, 3, H, W) -> feature maps (N, C, K, H, W) (channels-last within each image)."""
+        n, c, _, h, w = images.shape
+        return self.features(_channels_last(images.reshape(n * c, 3, h, w))).view(n, c, -1, h, w)
 
 
 class ImageDecoder(nn.Module):
@@ -158,15 +182,18 @@ class ImageDecoder(nn.Module):
         super().__init__()
         a, b, k = *config.channels, config.points
         self.heatmap = InverseSpatialSoftmax(height, width, config.heatmap_sigma)
-        self.convs = nn.Sequential(nn.ConvTranspose2d(k, b, 3, padding=1), nn.LeakyReLU(),
-                                   nn.ConvTranspose2d(b, a, 3, padding=1), nn.LeakyReLU(),
-                                   nn.ConvTranspose2d(a, 3, 3, padding=1), nn.Sigmoid())
+        self.convs = nn.Sequential(ConvTranspose2dAsConv(k, b, 3, padding=1), nn.LeakyReLU(inplace=True),
+                                   ConvTranspose2dAsConv(b, a, 3, padding=1), nn.LeakyReLU(inplace=True),
+                                   ConvTranspose2dAsConv(a, 3, 3, padding=1), nn.Sigmoid())
         self.windows = windows
 
     def forward(self, points: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         n, c, k, h, w = features.shape
         heat = self.heatmap(self.windows.to_image(points).reshape(n * c, k, 2))
-        return self.convs(heat * features.reshape(n * c, k, h, w)).view(n, c, 3, h, w)
+        drawn = self.convs[:-1](_channels_last(heat * features.reshape(n * c, k, h, w)))
+        # the sigmoid (convs[-1]) after leaving channels-last: the loss's gradient comes back in the default
+        # layout, and an elementwise backward over two layouts was measured 4x slower than over one
+        return self.convs[-1](drawn.contiguous()).view(n, c, 3, h, w)
 
 
 class StochasticSARNN(nn.Module):
@@ -211,20 +238,23 @@ class StochasticSARNN(nn.Module):
         batch, frames = images.shape[:2]
         if frame_by_frame:
             return self._forward_frame_by_frame(images, joints)
-        encoded, features = self._chunked(self.encoder, images.flatten(0, 1))
-        encoded = encoded.view(batch, frames, *encoded.shape[1:])
-        features = features.view(batch, frames, *features.shape[1:])
+        encoded = self._chunked(self.encoder.attend, images.flatten(0, 1)).view(batch, frames, self.cams, -1, 2)
         state = self.initial_state(batch, images.device)
         hidden_point, hidden_joint = [], []
-        for t in range(frames - 1):
+        for t in range(frames - 1):  # only the LSTMs depend on the state; everything else runs outside the loop
             (h_point, h_joint), state = self.rnn([encoded[:, t].flatten(1), joints[:, t]], state)
             hidden_point.append(h_point)
             hidden_joint.append(h_joint)
         decoded, mean, log_var = self._heads(torch.stack(hidden_point, 1), torch.stack(hidden_joint, 1))
-        predicted = self._chunked(self.decoder, decoded.flatten(0, 1), features[:, :-1].flatten(0, 1))
+        # the feature CNN with the decoder, chunk by chunk: frame t's features only weight the heatmaps of step t
+        predicted = self._chunked(self._draw, decoded.flatten(0, 1), images[:, :-1].flatten(0, 1))
         return {"encoded": encoded, "decoded": decoded, "images": predicted.view(batch, frames - 1,
                                                                                  *predicted.shape[1:]),
                 "mean": mean, "log_var": log_var}
+
+    def _draw(self, points: torch.Tensor, images: torch.Tensor) -> torch.Tensor:
+        """Decoder points (N, C, K, 2) of t+1 and the images (N, C, 3, H, W) of t -> predicted images of t+1."""
+        return self.decoder(points, self.encoder.describe(images))
 
     def _chunked(self, module: nn.Module, *inputs: torch.Tensor):
         """`module` over the frames (dim 0) of `inputs` in calls of `cnn_chunk` frames, outputs concatenated."""
