@@ -14,7 +14,9 @@ spawned process so that its peak memory (max RSS) is its own:
 For each: training frames/s (forward, backward and Adam step; a frame is one
 stereo pair of one sequence), peak RSS, and the achieved FLOP/s (FLOPs of one
 step counted by torch.utils.flop_counter) over the FLOP/s of a 1024 x 1024
-float32 matmul measured in the same process with the same threads. With
+float32 matmul measured in the same process with the same threads; also frames
+per CPU-second (user + system time of all threads), which a loaded machine
+disturbs less than the wall clock. With
 `--repeats N` the two variants alternate N times and each keeps its best run,
 so that a burst of load on the shared machine hits both alike.
 
@@ -106,12 +108,13 @@ def _measure(frame_by_frame: bool, frames: int, steps: int, threads: int, queue:
     _, step = _training_step(frame_by_frame, frames)
     with FlopCounterMode(display=False) as counter:
         step()  # also the warm-up
-    began = time.perf_counter()
+    began, cpu_began = time.perf_counter(), time.process_time()
     for _ in range(steps):
         step()
-    seconds = time.perf_counter() - began
+    seconds, cpu_seconds = time.perf_counter() - began, time.process_time() - cpu_began
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     queue.put({"frames_per_s": BATCH * frames * steps / seconds, "peak_mb": peak_mb,
+               "frames_per_cpu_s": BATCH * frames * steps / cpu_seconds,
                "flops_per_s": counter.get_total_flops() * steps / seconds, "matmul": matmul_flops(threads)})
 
 
@@ -216,7 +219,8 @@ def main() -> None:
         spread = ", ".join(f"{x['frames_per_s']:.1f}" for x in runs[name])
         print(f"{name:>15}: {r['frames_per_s']:7.1f} frames/s  peak RSS {r['peak_mb']:7.0f} MB  "
               f"{r['flops_per_s'] / 1e9:6.2f} GFLOP/s = {r['flops_per_s'] / r['matmul']:5.1%} of matmul "
-              f"({r['matmul'] / 1e9:.1f} GFLOP/s)  [runs: {spread} frames/s]")
+              f"({r['matmul'] / 1e9:.1f} GFLOP/s)  {r['frames_per_cpu_s']:.1f} frames per CPU-s  "
+              f"[runs: {spread} frames/s]")
     batched, single = best["batched CNN"], best["frame by frame"]
     print(f"throughput ratio batched / frame by frame: {batched['frames_per_s'] / single['frames_per_s']:.2f}x "
           f"(goal >= 1.5x); memory ratio {batched['peak_mb'] / single['peak_mb']:.2f}x (goal <= 1.0x); "
