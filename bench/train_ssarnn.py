@@ -6,9 +6,10 @@ batches of 7 sequences (paper 001, Sec. IV-B) of `--frames` time steps (200 in
 the paper's episodes). Two ways to run the same network, each in its own
 spawned process so that its peak memory (max RSS) is its own:
 
-- batched: the encoder CNN takes every frame of the batch in one call and the
-  decoder every step in one call (what training uses);
-- frame by frame: the CNNs run inside the time loop, one frame per call (the
+- batched: only the LSTM cells run inside the time loop; the CNNs, heatmaps and
+  decoder take every frame of the batch in calls of `cnn_chunk` frames (what
+  training uses);
+- frame by frame: the CNNs run inside the time loop, one time step (7 frames) per call (the
   reference; the outputs are the same, tests/test_train_ssarnn.py checks).
 
 For each: training frames/s (forward, backward and Adam step; a frame is one
