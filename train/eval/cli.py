@@ -142,17 +142,34 @@ def _with_progress(options: object, evaluate: object) -> list:
 reproduce_app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
 
 
+REPRODUCTIONS = {"qdm": "train.eval.reproduce_qdm:reproduce_qdm",  # paper 000
+                 "ssarnn": "train.eval.reproduce_ssarnn:reproduce_ssarnn",  # paper 001
+                 "lstm": "train.eval.reproduce_lstm:reproduce_lstm"}  # paper 002
+
+
 @reproduce_app.command()
 def reproduce_command(
-    paper: Annotated[str, typer.Argument(help="lstm (paper 002); qdm and ssarnn are not reproduced yet")],
+    paper: Annotated[str, typer.Argument(help="qdm (paper 000) | ssarnn (paper 001) | lstm (paper 002)")],
     quick: Annotated[bool, typer.Option(help="a few episodes and epochs: minutes on 2 cores")] = False,
-    out: Annotated[Path | None, typer.Option(help="output directory (default: runs/reproduce-PAPER)")] = None,
+    out: Annotated[Path | None, typer.Option(help="output directory (default: runs/reproduce-PAPER[-quick])")] = None,
+    epochs: Annotated[int | None, typer.Option(help="epochs of every trained run (default: the paper's)")] = None,
+    trials: Annotated[int | None, typer.Option(help="trials per cell (default: the paper's)")] = None,
+    workers: Annotated[int, typer.Option(help="trial worker processes (spawned)")] = 1,
+    resume: Annotated[bool, typer.Option(help="reuse OUT: keep its datasets, continue its runs")] = False,
+    no_train: Annotated[bool, typer.Option("--no-train", help="evaluate OUT's runs as they stand "
+                                                              "(implies --resume)")] = False,
 ) -> None:
     """Record, augment, train and evaluate one paper's experiment from nothing into REPORT.md."""
-    if paper != "lstm":
-        raise EvalError(f"dpl reproduce {paper}: not built yet; only lstm (paper 002) is")
-    from train.eval.reproduce import reproduce_lstm
+    import importlib
 
-    report = reproduce_lstm(out or runs_root() / f"reproduce-{paper}{'-quick' if quick else ''}", quick,
-                            say=lambda line: typer.echo(line, err=True))
+    from train.eval.reproduce import ReproduceOptions
+
+    if paper not in REPRODUCTIONS:
+        raise EvalError(f"dpl reproduce {paper}: unknown paper; choose {', '.join(REPRODUCTIONS)}")
+    options = ReproduceOptions(out=out or runs_root() / f"reproduce-{paper}{'-quick' if quick else ''}",
+                               quick=quick, epochs=epochs, trials=trials, workers=workers, resume=resume,
+                               no_train=no_train)
+    module, function = REPRODUCTIONS[paper].split(":")
+    reproduce = getattr(importlib.import_module(module), function)
+    report = reproduce(options, say=lambda line: typer.echo(line, err=True))
     typer.echo(f"wrote {report}")
