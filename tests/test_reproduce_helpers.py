@@ -128,7 +128,8 @@ def test_picture_links_are_relative_to_out_and_only_name_drawn_pictures(tmp_path
     folder.mkdir(parents=True)
     (folder / "trajectories.png").write_bytes(b"png")
     links = picture_links(tmp_path, [column, Column("none", ("neutral",), 70.0, 35.0)])
-    assert links == "- qdm at 70 Hz (neutral, black-bg): [trajectories](eval/qdm-70hz-neutral+black-bg/trajectories.png)\n"
+    assert links == ("- qdm at 70 Hz (neutral, black-bg): "
+                     "[trajectories](eval/qdm-70hz-neutral+black-bg/trajectories.png)\n")
 
 
 def test_stages_line_names_every_stage_and_the_total():

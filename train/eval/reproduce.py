@@ -70,7 +70,7 @@ class RunPlan:
     name: str
     model: str
     config: dict[str, Any]
-    paper_epochs: int
+    paper_epochs: int | None  # None: fitted in closed form (ProMP)
 
 
 @dataclass(frozen=True)
@@ -241,7 +241,7 @@ def training_table(plans: Sequence[RunPlan], runs: dict[str, Path], asked: int |
         flags = ", ".join(f"{k}={v}" for k, v in plan.config.items()) or "the paper's"
         loss = "–" if summary.last_loss is None else f"{summary.last_loss:.4g}"
         lines.append(f"| {plan.name} | {flags} | {summary.epochs} | {asked if asked else '– (as they stand)'} "
-                     f"| {plan.paper_epochs} | {loss} |")
+                     f"| {plan.paper_epochs or '–'} | {loss} |")
     return "\n".join(lines) + "\n"
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from train.eval.reproduce import (
+    Column,
     ReproduceOptions,
     RunPlan,
     Say,
@@ -34,12 +35,12 @@ successful tasks; 5.9 +- 2.4 cm mean end-effector error."""
 FIVE_SPEEDS = (0.6, 0.8, 1.2, 1.4)  # with the originals: paper 002's 5-speed training set
 TASKS = ("1", "2", "3")
 PAPER_EPISODES, QUICK_EPISODES = 30, 4  # per task
-PAPER_EPOCHS, QUICK_EPOCHS = 100, 5  # the lstm spec's default and --quick
+PAPER_EPOCHS, QUICK_EPOCHS = 100, 5  # the lstm spec's default (paper 002: "converged at around 10K iterations")
 PAPER_TRIALS = 10
 HUMAN_SPEEDS = (1.0, 0.5)
 HZ = 50.0  # commands and observations, paper 002
 RUNS = (RunPlan("lstm-1speed", "lstm", {}, PAPER_EPOCHS), RunPlan("lstm-5speed", "lstm", {}, PAPER_EPOCHS),
-        RunPlan("promp", "promp", {}, 1))
+        RunPlan("promp", "promp", {}, None))
 CLOSED_LOOP = ("none", "replay-nearest", "lstm-1speed", "lstm-5speed", "promp", "expert")
 
 
@@ -50,7 +51,6 @@ def reproduce_lstm(options: ReproduceOptions, say: Say = print) -> Path:
     from dpl_data.dataset import open_dataset
     from train.baselines.promp import PrompConfig, train_promp
     from train.eval.evaluate import EvalOptions, evaluate
-    from train.eval.reproduce import Column
     from train.eval.runner import ControllerRecipe
     from train.eval.table import to_markdown
 

@@ -120,8 +120,9 @@ def reproduce_qdm(options: ReproduceOptions, say: Say = print) -> Path:
         sections += [f"## {title}\n", to_markdown(table)]
     paper_columns = [PaperColumn(label, rates, ours) for label, (rates, ours) in PAPER_TABLE_I.items()]
     first = next(iter(tables))
-    sections += ["## The paper's numbers beside ours (Table I)\n",
-                 beside_paper(results[first], paper_columns, POSITIONS), PAPER_NOTES + "\n",
+    sections += ["## The paper's numbers beside ours (Table I)\n", "### QDM-RNN and ACT\n",
+                 beside_paper(results[first], paper_columns[:6], POSITIONS), "### Ablations at 70 Hz\n",
+                 beside_paper(results[first], paper_columns[6:], POSITIONS), PAPER_NOTES + "\n",
                  "## Pictures\n", picture_links(options.out, [c for cs in tables.values() for c in cs]),
                  stages.line() + "\n"]
     return write_report(options.out, sections)
