@@ -31,7 +31,8 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip check
 	touch $(STAMP)
 
-# Scripted demonstrations of every task (headless), then what a user does with them.
+# Scripted demonstrations of every task (headless), then what a user does with them, then the quickest
+# of the three reproductions (paper 002's, --quick: about 2 of the demo's minutes).
 demo: system-libs $(STAMP)
 	rm -rf $(DEMO_DIR)
 	for task in towel stack handover; do \
@@ -43,6 +44,7 @@ demo: system-libs $(STAMP)
 	$(BIN)/dpl convert $(DEMO_DIR)/towel_mcap --to hdf5 --out $(DEMO_DIR)/towel_from_mcap
 	$(BIN)/dpl convert $(DEMO_DIR)/data/stack --to robomimic --out $(DEMO_DIR)/stack_robomimic.hdf5
 	$(BIN)/dpl info $(DEMO_DIR)/towel_from_mcap
+	$(BIN)/dpl reproduce lstm --quick --out $(DEMO_DIR)/reproduce-lstm
 
 test: system-libs $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -53,6 +53,11 @@ def test_training_table_shows_epochs_reached_beside_the_papers(tmp_path: Path):
     (run / "metrics.csv").write_text("epoch,train_loss\n1,8.0\n2,7.25\n")
     table = training_table([RunPlan("qdm", "qdm", {"horizon": 1}, 10_000)], {"qdm": run}, 5)
     assert "| qdm | horizon=1 | 2 | 5 | 10000 | 7.25 |" in table
+    promp = tmp_path / "promp"
+    promp.mkdir()
+    (promp / "metrics.csv").write_text("epoch,trajectory_error_rad\n1,0.04\n")
+    table = training_table([RunPlan("promp", "promp", {}, None)], {"promp": promp}, None)
+    assert "| promp | the paper's | 1 | – | – | – |" in table  # fitted in closed form: no epochs asked
 
 
 def test_beside_paper_puts_our_rate_and_counts_next_to_the_papers():

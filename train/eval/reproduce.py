@@ -240,8 +240,8 @@ def training_table(plans: Sequence[RunPlan], runs: dict[str, Path], asked: int |
         summary = run_summary(runs[plan.name])
         flags = ", ".join(f"{k}={v}" for k, v in plan.config.items()) or "the paper's"
         loss = "–" if summary.last_loss is None else f"{summary.last_loss:.4g}"
-        lines.append(f"| {plan.name} | {flags} | {summary.epochs} | {asked if asked else '– (as they stand)'} "
-                     f"| {plan.paper_epochs or '–'} | {loss} |")
+        shown = "–" if plan.paper_epochs is None else asked or "– (as they stand)"  # ProMP has no epochs
+        lines.append(f"| {plan.name} | {flags} | {summary.epochs} | {shown} | {plan.paper_epochs or '–'} | {loss} |")
     return "\n".join(lines) + "\n"
 
 
