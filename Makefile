@@ -32,7 +32,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP)
 
 # Scripted demonstrations of every task (headless), then what a user does with them, then the quickest
-# of the three reproductions (paper 002's, --quick: about 2 of the demo's minutes).
+# of the three reproductions (paper 002's, --quick: about a minute; measured in the README's Set-up).
 demo: system-libs $(STAMP)
 	rm -rf $(DEMO_DIR)
 	for task in towel stack handover; do \

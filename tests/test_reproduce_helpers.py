@@ -10,16 +10,18 @@ import pytest
 from train.eval.errors import EvalError
 from train.eval.reproduce import (
     Column,
-    PaperColumn,
     ReproduceOptions,
     RunPlan,
-    Stages,
-    beside_paper,
     eval_dir,
     missing_positions,
     open_out,
-    picture_links,
     train_run,
+)
+from train.eval.reproduce_report import (
+    PaperColumn,
+    Stages,
+    beside_paper,
+    picture_links,
     training_summary,
     training_table,
 )

@@ -18,13 +18,15 @@ from train.eval.reproduce import (
     ReproduceOptions,
     RunPlan,
     Say,
-    Stages,
     derived_dataset,
     eval_dir,
     open_out,
-    picture_links,
     scripted_dataset,
     train_run,
+)
+from train.eval.reproduce_report import (
+    Stages,
+    picture_links,
     training_table,
     write_report,
 )

@@ -14,18 +14,20 @@ from pathlib import Path
 from train.eval.reproduce import (
     REFERENCES,
     Column,
-    PaperColumn,
     ReproduceOptions,
     RunPlan,
     Say,
-    Stages,
-    beside_paper,
     evaluate_columns,
     open_out,
-    picture_links,
     reference_recipes,
     scripted_dataset,
     train_run,
+)
+from train.eval.reproduce_report import (
+    PaperColumn,
+    Stages,
+    beside_paper,
+    picture_links,
     training_table,
     write_report,
 )
