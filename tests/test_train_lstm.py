@@ -42,6 +42,18 @@ def test_lstm_loss_falls_on_train_and_validation_windows(handover_data, tmp_path
     assert rows[-1]["valid_loss"] < rows[0]["valid_loss"]
 
 
+def test_training_flushes_subnormals_and_gives_the_process_back_its_ieee_floats(handover_data, tmp_path):
+    import torch
+
+    subnormal = torch.tensor(1e-40)  # below float32's smallest normal, 1.18e-38
+    seen = []
+    options = TrainOptions(data=handover_data, out=tmp_path / "run", epochs=1, batch_size=32, learning_rate=3e-3,
+                           seed=0, checkpoint_every=1, device="cpu")
+    train(model_spec("lstm"), LSTMConfig(), options, lambda *_: seen.append(float(subnormal * 1.0)))
+    assert seen == [0.0]  # flushed while training (4-6x faster CPU math once weights decay)
+    assert float(subnormal * 1.0) > 0.0  # and gradual underflow is back for everything after
+
+
 @pytest.mark.parametrize(("nx", "ny"), [(10, 5), (5, 5)])
 def test_the_papers_other_window_lengths_train(handover_data, tmp_path, nx, ny):
     rows = _train(handover_data, tmp_path / "run", epochs=2, nx=nx, ny=ny)

@@ -36,9 +36,6 @@ def load_policy(run: str | os.PathLike[str], weights: str = "best") -> Policy:
     if network.state_dict():
         load_network_state(network, load_checkpoint(path, spec.name)["network"], path)
     network.eval()
-    import torch
-
-    torch.set_flush_denormal(True)  # subnormals slow CPU math 4-6x (see train.trainer._start_process)
     return spec.make_policy(network, config, stored["normalization"])
 
 

@@ -137,10 +137,6 @@ def _start_process(spec: ModelSpec, options: TrainOptions) -> tuple[int, int, to
     threads = options.threads or spec.cpu_threads
     if device.type == "cpu" and threads:
         torch.set_num_threads(threads)
-    if device.type == "cpu":
-        # Subnormal floats (from softmax tails and decaying Adam moments) run 4-6x slower on x86:
-        # a qdm run went from 3 s to 20-37 s an epoch after ~850 epochs until they were flushed to zero.
-        torch.set_flush_denormal(True)
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     return rank, world, device
@@ -194,6 +190,18 @@ def _train_epoch(spec: ModelSpec, model: nn.Module, optimizer: torch.optim.Optim
 
 def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progress | None = None) -> TrainResult:
     """Train `spec` with `config` on `options.data` into `options.out` (or continue it with `options.resume`)."""
+    # Subnormal floats (softmax tails, decaying Adam moments) make CPU math 4-6x slower: a qdm run went
+    # from 3 s to 20-37 s an epoch after ~850 epochs until they were flushed to zero. The flag is the
+    # processor's, global to the process, so it is set back to IEEE behaviour afterwards.
+    flushing = torch.set_flush_denormal(True)
+    try:
+        return _train(spec, config, options, progress)
+    finally:
+        if flushing:
+            torch.set_flush_denormal(False)
+
+
+def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progress | None) -> TrainResult:
     rank, world, device = _start_process(spec, options)
     run = options.out
     config, normalization, checkpoint = _open_run(spec, config, run, options.resume)
