@@ -59,7 +59,7 @@ def test_training_table_shows_epochs_reached_beside_the_papers(tmp_path: Path):
     promp.mkdir()
     (promp / "metrics.csv").write_text("epoch,trajectory_error_rad\n1,0.04\n")
     table = training_table([RunPlan("promp", "promp", {}, None)], {"promp": promp}, None)
-    assert "| promp | the paper's | 1 | – | – | – |" in table  # fitted in closed form: no epochs asked
+    assert "| promp | the paper's | fitted (closed form) | – | – | – |" in table  # no epochs
 
 
 def test_beside_paper_puts_our_rate_and_counts_next_to_the_papers():

@@ -90,7 +90,8 @@ def training_table(plans: Sequence[RunPlan], runs: dict[str, Path], asked: int |
         flags = ", ".join(f"{k}={v}" for k, v in plan.config.items()) or "the paper's"
         loss = "–" if summary.last_loss is None else f"{summary.last_loss:.4g}"
         shown = "–" if plan.paper_epochs is None else asked or "– (as they stand)"  # ProMP has no epochs
-        lines.append(f"| {plan.name} | {flags} | {summary.epochs} | {shown} | {plan.paper_epochs or '–'} | {loss} |")
+        reached = "fitted (closed form)" if plan.paper_epochs is None else summary.epochs
+        lines.append(f"| {plan.name} | {flags} | {reached} | {shown} | {plan.paper_epochs or '–'} | {loss} |")
     return "\n".join(lines) + "\n"
 
 
