@@ -109,8 +109,8 @@ def reproduce_ssarnn(options: ReproduceOptions, say: Say = print) -> Path:
         moving = evaluate_columns("towel", DYNAMIC, named, positions, trials, options, say)
     paper_static, paper_moving = paper_columns()
     sections = [f"# Reproduction of paper 001 (Stochastic SARNN){' --quick' if options.quick else ''}\n",
-                f"Data: {episodes} scripted grasps at each of {', '.join(TRAINING_POSITIONS)}; commands and camera "
-                f"at {HZ:g} Hz; {trials} trials per cell, seeds 0..{trials - 1}.\n",
+                f"Data: scripted grasps at each of {', '.join(TRAINING_POSITIONS)}: {episodes}; commands and camera "
+                f"at {HZ:g} Hz; trials per cell: {trials}, seeds 0..{trials - 1}.\n",
                 "## Training (models of Table I)\n", training_table(RUNS, runs, epochs),
                 "## Static towel (Table II) [%]\n", to_markdown(static),
                 "## Moving towel (Table III) [%]\n", to_markdown(moving),
