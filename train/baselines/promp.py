@@ -113,19 +113,29 @@ class PrompModel(nn.Module):
         self.weight_mean.copy_(torch.from_numpy(weights.mean(0)))
         self.weight_cov.copy_(torch.from_numpy(cov + self.config.regularization * np.eye(len(cov))))
 
-    def _human_observation(self, human: np.ndarray, phases: np.ndarray) -> tuple[torch.Tensor, ...]:
-        """`conditioning_points` evenly spaced frames of human (T, 6) [m] at `phases` (T,) as (H, y, S): the map
-        from the human weights to them (6 P, 6 K), their normalized values (6 P,), and their covariance under
-        the prior (6 P, 6 P). Both ordered dimension by dimension, as the library orders the weights.
-        In torch (float64): it keeps to the threads it is given, where numpy's BLAS on this shared machine
-        took from 0.05 to 60 ms for the same product."""
-        picks = np.unique(np.linspace(0, len(human) - 1, self.config.conditioning_points).round().astype(int))
+    def _picks(self, frames: int) -> np.ndarray:
+        """The `conditioning_points` evenly spaced frames of `frames` that conditioning observes."""
+        return np.unique(np.linspace(0, frames - 1, self.config.conditioning_points).round().astype(int))
+
+    def _observed(self, human: np.ndarray, picks: np.ndarray) -> torch.Tensor:
+        """The normalized human positions of frames `picks` of human (T, 6) [m], dimension by dimension (6 P,),
+        as the library orders the weights."""
         observed = self.range.apply(np.concatenate([human[picks], np.zeros((len(picks), ROBOT_DIMS))], axis=1))
-        H = torch.kron(torch.eye(HUMAN_DIMS, dtype=torch.float64), torch.from_numpy(self.basis(phases[picks])))
-        y = torch.from_numpy(np.asarray(observed[:, :HUMAN_DIMS], np.float64).T.reshape(-1))
+        return torch.from_numpy(np.asarray(observed[:, :HUMAN_DIMS], np.float64).T.reshape(-1))
+
+    def _observation_model(self, phases: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Observed points at `phases` (..., P) as (H, S): the map from the human weights to them (..., 6 P, 6 K)
+        and their covariance under the prior with the observation noise (..., 6 P, 6 P); leading dimensions
+        batch (estimate_speed's candidates). In torch (float64): it keeps to the threads it is given, where
+        numpy's BLAS on this shared machine took from 0.05 to 60 ms for the same product."""
+        basis = torch.from_numpy(self.basis(phases.reshape(-1)).reshape(*phases.shape, -1))  # (..., P, K)
+        eye = torch.eye(HUMAN_DIMS, dtype=torch.float64)
+        points, k = basis.shape[-2:]
+        H = torch.einsum("ij,...pk->...ipjk", eye, basis).reshape(*basis.shape[:-2], HUMAN_DIMS * points,
+                                                                  HUMAN_DIMS * k)  # kron(eye, basis)
         human_w = self._human_weights()
-        S = H @ self.weight_cov[human_w, human_w] @ H.T
-        return H, y, S + self.config.observation_std**2 * torch.eye(len(y), dtype=torch.float64)
+        S = H @ self.weight_cov[human_w, human_w] @ H.transpose(-1, -2)
+        return H, S + self.config.observation_std**2 * torch.eye(S.shape[-1], dtype=torch.float64)
 
     def _human_weights(self) -> slice:
         return slice(0, HUMAN_DIMS * self.config.weights_per_dim)  # dimension by dimension, the human first
@@ -133,10 +143,11 @@ class PrompModel(nn.Module):
     def conditioned_weights(self, human: np.ndarray, phases: np.ndarray) -> np.ndarray:
         """The weight mean given human positions (T, 6) [m] observed at `phases` (T,) (the robot's dimensions
         are not observed)."""
-        H, y, S = self._human_observation(human, phases)
+        picks = self._picks(len(human))
+        H, S = self._observation_model(phases[picks])
         human_w = self._human_weights()
         gain = self.weight_cov[:, human_w] @ H.T  # (13 K, 6 P)
-        residual = y - H @ self.weight_mean[human_w]
+        residual = self._observed(human, picks) - H @ self.weight_mean[human_w]
         correction = torch.cholesky_solve(residual[:, None], torch.linalg.cholesky(S))[:, 0]
         return (self.weight_mean + gain @ correction).numpy()
 
@@ -145,16 +156,10 @@ class PrompModel(nn.Module):
         the start, are most likely under the prior: frame i is at phase i * speed / (mean_length - 1).
         All candidates in one batch of torch calls (a loop of 13 cost 13 ms a frame)."""
         span = max(self.mean_length - 1, 1.0)
-        picks = np.unique(np.linspace(0, len(human) - 1, self.config.conditioning_points).round().astype(int))
-        phases = picks[None, :] * SPEED_CANDIDATES[:, None] / span  # (C, P)
-        basis = torch.from_numpy(self.basis(phases.reshape(-1)).reshape(*phases.shape, -1))  # (C, P, K)
-        H = torch.stack([torch.kron(torch.eye(HUMAN_DIMS, dtype=torch.float64), b) for b in basis])  # (C, 6P, 6K)
-        _, y, _ = self._human_observation(human, np.zeros(len(human)))  # the observed values do not depend on phase
-        human_w = self._human_weights()
-        S = H @ self.weight_cov[human_w, human_w] @ H.transpose(1, 2)
-        S = S + self.config.observation_std**2 * torch.eye(len(y), dtype=torch.float64)
+        picks = self._picks(len(human))
+        H, S = self._observation_model(picks[None, :] * SPEED_CANDIDATES[:, None] / span)  # (C, 6P, 6K), (C, 6P, 6P)
         factor = torch.linalg.cholesky(S)
-        residual = (y - H @ self.weight_mean[human_w])[..., None]  # (C, 6P, 1)
+        residual = (self._observed(human, picks) - H @ self.weight_mean[self._human_weights()])[..., None]
         mahalanobis = (residual * torch.cholesky_solve(residual, factor)).sum((1, 2))
         log_likelihood = -0.5 * mahalanobis - torch.log(torch.diagonal(factor, dim1=1, dim2=2)).sum(1)
         return float(SPEED_CANDIDATES[int(torch.argmax(log_likelihood))])
