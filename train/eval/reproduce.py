@@ -53,6 +53,15 @@ class ReproduceOptions:
         if self.workers < 1:
             raise EvalError(f"--workers must be >= 1, got {self.workers}")
 
+    def epochs_asked(self, quick: int, paper: int) -> int | None:
+        """The epochs every run trains to: --epochs, else --quick's or the paper's; None with --no-train
+        (the runs are evaluated as they stand)."""
+        return None if self.no_train else self.epochs or (quick if self.quick else paper)
+
+    def trials_per_cell(self, quick: int, paper: int) -> int:
+        """--trials, else --quick's or the paper's."""
+        return self.trials or (quick if self.quick else paper)
+
     @property
     def reuse(self) -> bool:
         """Whether OUT may exist (--resume, or --no-train, which implies it)."""

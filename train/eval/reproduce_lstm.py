@@ -67,7 +67,7 @@ def reproduce_lstm(options: ReproduceOptions, say: Say = print) -> Path:
         say(f"augmenting the 5-speed set into {five}")
         derived_dataset(five, lambda to: augment_dataset(open_dataset(data), to, AugmentOptions(speeds=FIVE_SPEEDS)),
                         say)
-    epochs = None if options.no_train else options.epochs or (QUICK_EPOCHS if options.quick else PAPER_EPOCHS)
+    epochs = options.epochs_asked(QUICK_EPOCHS, PAPER_EPOCHS)
     sources = {"lstm-1speed": data, "lstm-5speed": five, "promp": data}
     runs = {}
     with stages.stage("train"):
@@ -78,7 +78,7 @@ def reproduce_lstm(options: ReproduceOptions, say: Say = print) -> Path:
                     if not resume:
                         train_promp(data, run, PrompConfig())
             runs[plan.name] = train_run(plan, sources[plan.name], options, epochs or 0, say, fit)
-    trials = options.trials or (2 if options.quick else PAPER_TRIALS)
+    trials = options.trials_per_cell(2, PAPER_TRIALS)
     sections = [f"# Reproduction of paper 002 (handover LSTM-RNN){' --quick' if options.quick else ''}\n",
                 f"{episodes * len(TASKS)} scripted handovers (tasks 1-3), test split 25 %.\n",
                 "## Training\n", training_table(RUNS, runs, epochs),

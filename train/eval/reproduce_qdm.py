@@ -99,12 +99,12 @@ def reproduce_qdm(options: ReproduceOptions, say: Say = print) -> Path:
     data = options.out / "data" / "stack"
     with stages.stage("record"):
         scripted_dataset(data, "stack", 1, TRAINING_POSITIONS, say)
-    epochs = None if options.no_train else options.epochs or (QUICK_EPOCHS if options.quick else PAPER_EPOCHS)
+    epochs = options.epochs_asked(QUICK_EPOCHS, PAPER_EPOCHS)
     runs = {}
     with stages.stage("train"):
         for plan in RUNS:
             runs[plan.name] = train_run(plan, data, options, epochs or 0, say)
-    trials = options.trials or (1 if options.quick else PAPER_TRIALS)
+    trials = options.trials_per_cell(1, PAPER_TRIALS)
     positions = QUICK_POSITIONS if options.quick else POSITIONS
     tables = {"Table I: success rate of the stacking task [%]": QUICK_TABLE_I if options.quick else TABLE_I}
     if not options.quick:

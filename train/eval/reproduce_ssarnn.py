@@ -95,12 +95,12 @@ def reproduce_ssarnn(options: ReproduceOptions, say: Say = print) -> Path:
     with stages.stage("record"):
         recorded = scripted_dataset(data, "towel", episodes, TRAINING_POSITIONS, say)
         calibrate(data, recorded, say)
-    epochs = None if options.no_train else options.epochs or (QUICK_EPOCHS if options.quick else PAPER_EPOCHS)
+    epochs = options.epochs_asked(QUICK_EPOCHS, PAPER_EPOCHS)
     runs = {}
     with stages.stage("train"):
         for plan in RUNS:
             runs[plan.name] = train_run(plan, data, options, epochs or 0, say)
-    trials = options.trials or (1 if options.quick else PAPER_TRIALS)
+    trials = options.trials_per_cell(1, PAPER_TRIALS)
     positions = QUICK_POSITIONS if options.quick else POSITIONS
     named = {name: ControllerRecipe(run=run, model="ssarnn", label=name) for name, run in runs.items()}
     named.update(reference_recipes(data))
