@@ -79,3 +79,19 @@ def test_a_full_speed_replay_for_a_slow_human_arrives_early_and_the_arrival_lead
     replay_lead = np.mean([r.arrival_lead_s for r in replay])
     expert_lead = np.mean([r.arrival_lead_s for r in expert])
     assert replay_lead < expert_lead - 1.0, (replay_lead, expert_lead)
+
+
+def test_a_stack_demonstration_played_seven_times_faster_still_stacks_at_its_own_position_but_not_between():
+    """Paper 000 plays 10 Hz demonstrations at 70 Hz. The gripper must close within the 0.19 s that a
+    1.3 s grasp dwell shrinks to (at 48 mm/s it took 0.4 s and every fast replay dropped the stack);
+    between the trained positions the replay misses the cups, so B and D stay a test of the model."""
+    scene = make_scene("stack")
+    demos = _demonstrations(scene, "ACE")
+    spec = dict(command_hz=70.0, camera_fps=35.0)
+    own = [run_trial(scene, Replay(demos, "nearest"), TrialSpec("stack", p, seed=s, **spec)).success
+           for p in "ACE" for s in range(2)]
+    between = [run_trial(scene, Replay(demos, "nearest"), TrialSpec("stack", p, seed=s, **spec)).success
+               for p in "BD" for s in range(2)]
+    scene.close()
+    assert all(own), own
+    assert not any(between), between

@@ -67,12 +67,12 @@
           <geom name="palm" class="hand" type="box" pos="0 0 -0.125" size="0.062 0.014 0.008"/>
           <site name="grip" pos="0 0 -0.16" size="0.004" rgba="1 1 0 0"/>
           <body name="finger_left" pos="-0.049 0 0" gravcomp="1">
-            <joint name="finger_left" type="slide" axis="1 0 0" range="0 0.04" damping="50" armature="0.005"/>
+            <joint name="finger_left" type="slide" axis="1 0 0" range="0 0.04" damping="15" armature="0.005"/>
             <geom name="finger_left/stem" class="hand" type="box" pos="-0.004 0 -0.1445" size="0.004 0.008 0.0115"/>
             <geom name="finger_left/pad" class="pad" pos="0 0 -0.16" size="0.004 0.008 0.004"/>
           </body>
           <body name="finger_right" pos="0.049 0 0" gravcomp="1">
-            <joint name="finger_right" type="slide" axis="-1 0 0" range="0 0.04" damping="50" armature="0.005"/>
+            <joint name="finger_right" type="slide" axis="-1 0 0" range="0 0.04" damping="15" armature="0.005"/>
             <geom name="finger_right/stem" class="hand" type="box" pos="0.004 0 -0.1445" size="0.004 0.008 0.0115"/>
             <geom name="finger_right/pad" class="pad" pos="0 0 -0.16" size="0.004 0.008 0.004"/>
           </body>
