@@ -16,12 +16,16 @@ Constructor parameters: `speed` (float in [0.4, 1.6], default 1.0, paper 002's t
 time scales; None draws one per trial, uniform) scales the human's whole timing by
 1/speed (`reset(..., speed=s)` overrides it for one trial); `image_size` (H, W) of the
 one camera "scene" (default 96 x 128; paper 002 itself uses skeleton tracking, the
-camera is for viewing episodes).
+camera is for viewing episodes); `varied_reach` (default True): each reach gets its own
+style (human.draw_style: a skewed speed profile, an undershooting primary submovement and
+a corrective one); False gives every trial one symmetric minimum-jerk stroke, the human
+of the first reproduction (docs/results/lstm before the variability study).
 
 Variation, all from the reset seed: between people the shoulder position (+-3 cm, +-4
 cm in height) and arm segment lengths (+-2 cm); between trials the end point within the
 region (+-3 cm in x, +-4 cm in y and z), the rest pose (+-2 cm), the onset (0.2-0.4 s)
-and the reach duration (1.8-2.0 s), both divided by the speed.
+and the reach duration (1.8-2.0 s), both divided by the speed, and the reach style (from
+default_rng([seed, 2]), so the draws above are those of a regular reach's trial).
 
 Success: at the handover moment, when the palm stops (`handover_time()`), the robot's
 hand (the gripper centre, `obs/ee_pos`) is within HANDOVER_TOLERANCE_M = 0.10 m of the
@@ -51,7 +55,7 @@ import numpy as np
 from dpl_data.errors import SceneError
 from teleop.scenes.arm_ik import ArmIK
 from teleop.scenes.handover_expert import HandoverExpert, hand_rotation
-from teleop.scenes.human import HumanBody, ReachTrajectory, draw_body
+from teleop.scenes.human import HumanBody, ReachStyle, ReachTrajectory, draw_body, draw_style
 from teleop.scenes.scene import CameraSpec, Command, Expert, Scene
 
 MODEL_PATH = Path(__file__).parent / "handover.xml"
@@ -89,8 +93,10 @@ class HandoverScene(Scene):
     ee_site = "ee"
     initial_gripper = 1.0  # the baton is held from the start
 
-    def __init__(self, speed: float | None = 1.0, image_size: tuple[int, int] = (96, 128)) -> None:
+    def __init__(self, speed: float | None = 1.0, image_size: tuple[int, int] = (96, 128),
+                 varied_reach: bool = True) -> None:
         self.speed_setting = None if speed is None else _check_speed(speed)
+        self.varied_reach = bool(varied_reach)
         size = tuple(int(v) for v in image_size)
         if len(size) != 2 or min(size) < 8:
             raise SceneError(f"handover: image_size must be (height, width) >= 8, got {image_size}")
@@ -170,12 +176,14 @@ class HandoverScene(Scene):
             "speed": self.speed,
             "speed_setting": "random" if self.speed_setting is None else self.speed_setting,
             "image_size": list(self.cameras["scene"].store),
+            "varied_reach": self.varied_reach,
         })
         if self.reach is not None:
             params["human"] = {
                 "shoulder": self.body.shoulder.tolist(), "upper_arm_m": self.body.upper_arm_m,
                 "forearm_m": self.body.forearm_m, "onset_s": self.reach.onset_s,
                 "handover_s": self.reach.handover_s, "end": self.reach.end.tolist(),
+                "style": self.reach.style.to_json(),
             }
         return params
 
@@ -226,7 +234,8 @@ class HandoverScene(Scene):
         speed = self._speed_override if self._speed_override is not None else self.speed_setting
         self.speed = float(drawn_speed if speed is None else speed)
         end = _region_centre(position) + self._region_offset
-        self.reach = ReachTrajectory(self.body, rest, end, onset / self.speed, duration / self.speed)
+        style = draw_style(np.random.default_rng([self.seed, 2])) if self.varied_reach else ReachStyle()
+        self.reach = ReachTrajectory(self.body, rest, end, onset / self.speed, duration / self.speed, style)
         self._handover = None
         self._size_human(self.body)
         self._set_obstacle(*self._obstacle_parked, visible=False)

@@ -56,3 +56,35 @@ class QuinticSegment:
         if t < self.t0:
             return p, np.zeros_like(p), np.zeros_like(p)
         return p, v, a
+
+
+class SkewedMinJerk:
+    """A rest-to-rest minimum-jerk displacement `delta` from t0 to t1 whose speed peaks before mid-move.
+
+    The progress is min_jerk(w(u)) with u = (t - t0) / (t1 - t0) and the time warp
+    w(u) = u + skew u (1 - u): w is monotone for skew in [0, 1), so the path is the same
+    straight line, and velocity and acceleration stay zero at both ends. skew 0 is the
+    symmetric profile (peak at u = 0.5); skew 0.2 puts the peak at 0.43, 0.4 at 0.37.
+    """
+
+    def __init__(self, t0: float, t1: float, delta: np.ndarray, skew: float = 0.0) -> None:
+        if not t1 > t0:
+            raise SceneError(f"minimum-jerk segment needs t1 > t0, got {t0} .. {t1}")
+        if not 0.0 <= skew < 1.0:
+            raise SceneError(f"minimum-jerk skew must lie in [0, 1), got {skew}")
+        self.t0, self.t1, self.skew = float(t0), float(t1), float(skew)
+        self.delta = np.asarray(delta, dtype=np.float64)
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Displacement, velocity and acceleration at `t`: zero before t0, `delta` at rest after t1."""
+        span = self.t1 - self.t0
+        u = min(max((float(t) - self.t0) / span, 0.0), 1.0)
+        k = self.skew
+        w, dw = u + k * u * (1.0 - u), 1.0 + k * (1.0 - 2.0 * u)
+        s = min_jerk(w)
+        ds = 30.0 * w * w * (1.0 - w) ** 2
+        dds = 60.0 * w * (1.0 - w) * (1.0 - 2.0 * w)
+        inside = 0.0 < u < 1.0
+        velocity = self.delta * (ds * dw / span if inside else 0.0)
+        acceleration = self.delta * ((dds * dw * dw - 2.0 * k * ds) / span**2 if inside else 0.0)
+        return self.delta * s, velocity, acceleration
