@@ -11,7 +11,11 @@
    plan against the plan of the same teacher with its random reaction, lead and aim jitter at their
    means, on the same human (what no predictor of the robot from the human can remove).
 
-Usage: python -m bench.handover_variability OUT   (OUT holds data/handover and runs/{lstm-1speed,lstm-5speed,promp})
+3. With --picture PNG: the palm's speed over 12 trials (seeds 0-11, tasks 1-3) for the regular human
+   (`varied_reach=False`, one symmetric min-jerk stroke) beside the varied one.
+
+Usage: python -m bench.handover_variability OUT [--picture PNG]
+(OUT holds data/handover and runs/{lstm-1speed,lstm-5speed,promp})
 """
 
 from __future__ import annotations
@@ -60,7 +64,7 @@ def reach_profile(palm: np.ndarray) -> tuple[float, float, float, int]:
 def describe_trials(trials: list[dict]) -> None:
     print("## the trials (speed-1 episodes)\n")
     print("| task | n | end point std x / y / z [cm] | reach amplitude [cm] | frames | onset [s] | "
-          "peak-speed fraction | speed peaks | forearm [cm] |")
+          "peak-speed fraction | reaches with 2+ speed peaks | forearm [cm] |")
     print("|---|---|---|---|---|---|---|---|---|")
     for task in sorted({t["task"] for t in trials}):
         group = [t for t in trials if t["task"] == task]
@@ -72,7 +76,7 @@ def describe_trials(trials: list[dict]) -> None:
         std = 100 * ends.std(0)
         cells = [f"{std[0]:.1f} / {std[1]:.1f} / {std[2]:.1f}", _mean_std(100 * np.array(amplitude), 0),
                  _mean_std(frames, 0), _mean_std(profiles[:, 0], 2), _mean_std(profiles[:, 2], 2),
-                 f"{profiles[:, 3].min():.0f}-{profiles[:, 3].max():.0f}", _mean_std(100 * np.array(forearm), 1)]
+                 f"{100 * np.mean(profiles[:, 3] >= 2):.0f} %", _mean_std(100 * np.array(forearm), 1)]
         print(f"| {task} | {len(group)} | " + " | ".join(cells) + " |")
     print()
 
@@ -162,10 +166,36 @@ def teacher_floor(data: Path, split: str) -> float:
     return float(np.mean(errors))
 
 
+def speed_picture(path: Path, trials: int = 12) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from teleop.scenes import make_scene
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5), sharey=True)
+    for ax, varied in zip(axes, (False, True), strict=True):
+        scene = make_scene("handover", varied_reach=varied)
+        for seed in range(trials):
+            scene.reset(str(seed % 3 + 1), seed, images=False)
+            times = np.arange(0.0, scene.handover_time() + 0.4, 1 / RATE_HZ)
+            ax.plot(times, [np.linalg.norm(scene.reach.state(t)[1]) for t in times], lw=1)
+        scene.close()
+        ax.set_title("varied reach (draw_style)" if varied else "regular reach (one min-jerk stroke)")
+        ax.set_xlabel("time [s]")
+    axes[0].set_ylabel("palm speed [m/s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, help="a dpl reproduce lstm OUT")
+    parser.add_argument("--picture", type=Path, help="write the palm speed profiles to this PNG")
     args = parser.parse_args()
+    if args.picture:
+        speed_picture(args.picture)
     data = args.out / "data" / "handover"
     describe_trials(episodes(data, None))
     if (args.out / "runs" / "promp").is_dir():
