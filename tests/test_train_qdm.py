@@ -63,6 +63,22 @@ def test_resume_continues_exactly_the_loss_curve_of_an_uninterrupted_run(stack_d
         assert [int(r["epoch"]) for r in csv.DictReader(handle)] == [1, 2, 3, 4]
 
 
+def test_the_opt_in_reconstruction_decodes_half_size_grey_frames_and_its_loss_falls(stack_data, tmp_path):
+    from train.models.qdm import reconstruction_target
+
+    rows = _train(stack_data, tmp_path / "run", epochs=6, image_weight=1.0, temperature=0.1)
+    assert rows[-1]["train_image"] < rows[0]["train_image"]
+    assert "train_image" not in _train(stack_data, tmp_path / "plain", epochs=1)[0]  # the paper's loss has none
+    spec = model_spec("qdm")
+    network = spec.build(QDMConfig(image_weight=1.0), {"pose": {"low": [0, 0, 0], "high": [1, 1, 1]},
+                                                       "image_hw": [40, 65]})
+    assert network.image_decoder.out_features == 20 * 32
+    frames = torch.zeros(1, 1, 3, 40, 64)  # 2x2 pixels per grey pixel
+    frames[..., :, :2] = 1.0  # the two left columns white: one left half-size column at 1, the rest 0
+    target = reconstruction_target(frames, (20, 32)).reshape(20, 32)
+    assert torch.allclose(target[:, 0], torch.ones(20)) and float(target[:, 2:].abs().max()) == 0.0
+
+
 @pytest.mark.parametrize("ablation", [{"hierarchy": False}, {"softmax": False}, {"horizon": 1}])
 def test_each_ablation_trains_and_its_loss_falls(stack_data, tmp_path, ablation):
     rows = _train(stack_data, tmp_path / "run", epochs=4, **ablation)

@@ -109,15 +109,19 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
         bins: Annotated[int, typer.Option("--bins", help="softmax transformation bins N")] = 2000,
         sigma_bins: Annotated[float, typer.Option("--sigma-bins", help="its Gaussian width, in bins")] = 4.0,
         points: Annotated[int, typer.Option("--points", help="attention points")] = 5,
+        temperature: Annotated[float, typer.Option("--temperature",
+                                                   help="spatial softmax temperature (smaller: sharper)")] = 0.01,
         camera: Annotated[str, typer.Option("--camera", help="camera stream")] = "head",
         pose_noise: Annotated[float, typer.Option("--pose-noise",
                                                   help="input pose noise std, normalized [0, 1] units")] = 0.0,
         image_noise: Annotated[float, typer.Option("--image-noise",
-                                                   help="input image noise std, 0..255 pixel units")] = 0.0) -> None:
+                                                   help="input image noise std, 0..255 pixel units")] = 0.0,
+        image_weight: Annotated[float, typer.Option(
+            "--image-weight", help="ours, not the paper's: weight of a points-to-image reconstruction")] = 0.0) -> None:
     """QDM-RNN (paper 000) on a stack dataset: attention points, hierarchical LSTM, softmax transformation."""
     run_training("qdm", {"hierarchy": hierarchy, "softmax": softmax, "horizon": horizon, "bins": bins,
-                         "sigma_bins": sigma_bins, "points": points, "camera": camera, "pose_noise": pose_noise,
-                         "image_noise": image_noise},
+                         "sigma_bins": sigma_bins, "points": points, "temperature": temperature, "camera": camera,
+                         "pose_noise": pose_noise, "image_noise": image_noise, "image_weight": image_weight},
                  data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads)
 
 

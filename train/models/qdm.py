@@ -7,6 +7,12 @@ CNN runs over all frames of a batch in one call (its main cost), then the LSTM
 steps through the sequence. Loss (paper 000, eq. 1): 0.1 * MSE(points decoded at
 t+T, points encoded at t+T) + 1.0 * cross-entropy(poses t+1..t+T).
 
+Opt-in and not the paper's: `image_weight > 0` adds a spatial autoencoder's
+reconstruction (Finn et al. 2016, "Deep spatial autoencoders"): one linear layer
+maps each frame's points to the frame, grey and at half size, so that the points
+must say where things are. Without it the encoder here settles on points that do
+not move with the cups (docs/results/qdm/REPORT.md).
+
 Ablations (paper 000, Table I): `hierarchy=False` (one LSTM), `softmax=False`
 (one regression output per value, MSE) and `horizon=1`.
 """
@@ -42,13 +48,14 @@ class QDMConfig:
     temperature: float = 0.01  # spatial softmax (ours: the paper gives none)
     pose_noise: float = 0.0  # training noise on input poses: std in normalized [0, 1] units
     image_noise: float = 0.0  # training noise on input images: std in 0..255 pixel values
+    image_weight: float = 0.0  # ours, off in the paper: weight of the points-to-image reconstruction (MSE)
 
     def __post_init__(self) -> None:
         checks = {"points": self.points >= 1, "modality_hidden": self.modality_hidden >= 1,
                   "union_hidden": self.union_hidden >= 1, "bins": self.bins >= 2,
                   "sigma_bins": self.sigma_bins > 0, "horizon": self.horizon >= 1,
                   "temperature": self.temperature > 0, "pose_noise": self.pose_noise >= 0,
-                  "image_noise": self.image_noise >= 0}
+                  "image_noise": self.image_noise >= 0, "image_weight": self.image_weight >= 0}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             from train.errors import TrainError
@@ -75,11 +82,17 @@ class PointEncoder(nn.Module):
 class QDMRNN(nn.Module):
     """The network. `forward` runs a whole teacher-forced sequence; `step` one inference step."""
 
-    def __init__(self, config: QDMConfig) -> None:
+    def __init__(self, config: QDMConfig, image_hw: tuple[int, int] | None = None) -> None:
         super().__init__()
         self.config = config
         k2 = 2 * config.points
         self.encoder = PointEncoder(config.points, config.temperature)
+        self.image_decoder: nn.Linear | None = None
+        if config.image_weight > 0:
+            if image_hw is None:
+                raise ValueError("qdm: image_weight > 0 needs the frames' image_hw")
+            self.recon_hw = reconstruction_size(image_hw)
+            self.image_decoder = nn.Linear(k2, self.recon_hw[0] * self.recon_hw[1])
         if config.hierarchy:
             self.rnn: nn.Module = HierarchicalLSTM([k2, POSE_DIMS], [config.modality_hidden] * 2, config.union_hidden)
             pt_hidden = pose_hidden = config.modality_hidden
@@ -138,11 +151,23 @@ class QDMRNN(nn.Module):
         return poses, points.view(-1, self.config.points, 2), state
 
 
+def reconstruction_size(image_hw: tuple[int, int]) -> tuple[int, int]:
+    """The (H, W) of the grey frames the points are decoded to: half the camera's."""
+    return max(image_hw[0] // 2, 1), max(image_hw[1] // 2, 1)
+
+
+def reconstruction_target(images: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """(B, F, 3, H, W) frames in [0, 1] -> (B, F, h*w): grey, area-resampled to `size`."""
+    grey = images.mean(2)
+    return nn.functional.adaptive_avg_pool2d(grey, size).flatten(2)
+
+
 def qdm_losses(network: QDMRNN, outputs: tuple[torch.Tensor, ...], targets: torch.Tensor,
-               mask: torch.Tensor) -> dict[str, torch.Tensor]:
+               mask: torch.Tensor, images: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """Per-sequence losses (B,) of `outputs = network(images, poses)`: targets (B, S, T, 3) normalized, mask (B, S).
 
     Means are over the valid steps of each sequence (mask 1), so padding costs nothing.
+    `images` (the network's input frames) are needed only for the reconstruction (image_weight > 0).
     """
     config = network.config
     encoded, decoded, pose_out = outputs
@@ -156,7 +181,16 @@ def qdm_losses(network: QDMRNN, outputs: tuple[torch.Tensor, ...], targets: torc
     else:
         pose_loss = (((pose_out - targets) ** 2).mean((-1, -2)) * mask).sum(1) / steps
     total = config.point_weight * point_loss + config.pose_weight * pose_loss
+    losses = {}
+    if network.image_decoder is not None:
+        if images is None:
+            raise ValueError("qdm: image_weight > 0 needs the input images for its loss")
+        frames = images[:, :-1]  # frames 0..S-1: the valid ones are those of the valid steps
+        target = reconstruction_target(frames, network.recon_hw)
+        image_error = ((network.image_decoder(encoded[:, :-1]) - target) ** 2).mean(-1)
+        losses["image"] = (image_error * mask).sum(1) / steps
+        total = total + config.image_weight * losses["image"]
     with torch.no_grad():  # what the loss means for the robot: decoded pose error, normalized units
         values = network.transform.decode(torch.softmax(pose_out, -1)) if config.softmax else pose_out
         pose_error = (((values - targets).abs().mean((-1, -2))) * mask).sum(1) / steps
-    return {"loss": total, "points": point_loss, "pose": pose_loss, "pose_error": pose_error}
+    return {"loss": total, "points": point_loss, "pose": pose_loss, **losses, "pose_error": pose_error}

@@ -58,7 +58,7 @@ def fit_normalization(samples: list[Sample], config: QDMConfig) -> dict[str, Any
 
 
 def build(config: QDMConfig, normalization: dict[str, Any]) -> nn.Module:
-    network = QDMRNN(config)
+    network = QDMRNN(config, tuple(normalization["image_hw"]))
     network.register_buffer("pose_low", torch.tensor(normalization["pose"]["low"], dtype=torch.float32))
     network.register_buffer("pose_high", torch.tensor(normalization["pose"]["high"], dtype=torch.float32))
     return network
@@ -99,7 +99,7 @@ def _noise(batch: Batch, seed: int, shape: tuple[int, ...], std: float) -> torch
 
 def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int | None) -> dict[str, torch.Tensor]:
     module = getattr(network, "module", network)  # unwrap DistributedDataParallel for its buffers
-    images = batch["images"].permute(0, 1, 4, 2, 3).float() / 255.0
+    images = clean = batch["images"].permute(0, 1, 4, 2, 3).float() / 255.0
     span = module.pose_high - module.pose_low
     poses = (batch["poses"] - module.pose_low) / span
     targets = (batch["targets"] - module.pose_low) / span
@@ -109,7 +109,7 @@ def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int 
     if noise_seed is not None and config.pose_noise > 0:
         poses = poses + _noise(batch, noise_seed + 1, tuple(poses.shape[1:]), config.pose_noise).to(poses.device)
     outputs = network(images, poses)  # through the DDP wrapper when there is one: it syncs the gradients
-    return qdm_losses(module, outputs, targets, batch["mask"])
+    return qdm_losses(module, outputs, targets, batch["mask"], clean)  # reconstruct the frames without noise
 
 
 class QDMPolicy:

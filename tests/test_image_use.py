@@ -1,0 +1,63 @@
+"""image_use: a model whose LSTM cannot see its points does the same with any frames; one that can does not."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from tests.train_datasets import record_stack
+from train.eval import image_use as module
+from train.eval.image_use import image_use
+from train.models import model_spec
+from train.models.qdm import QDMConfig
+from train.trainer import TrainOptions, train
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("image_use")
+    record_stack(root / "stack", ["A", "C", "E"], steps=20)
+    options = TrainOptions(data=root / "stack", out=root / "run", epochs=2, batch_size=3, learning_rate=3e-3,
+                           seed=1, checkpoint_every=2, device="cpu")
+    # a soft spatial softmax: at random weights its points follow the picture (a sharp one sticks to a pixel)
+    train(model_spec("qdm"), QDMConfig(bins=200, modality_hidden=16, union_hidden=8, temperature=1.0), options)
+    return root / "run", root / "stack"
+
+
+def test_swapped_frames_move_the_points_and_the_poses_of_a_model_that_reads_them(trained):
+    run, data = trained
+    rows = image_use(run, data, steps=4)
+    assert [(r.poses_of, r.frames_of) for r in rows[:3]] == [("A", "A"), ("A", "C"), ("A", "E")]
+    own = {r.poses_of: r.pose_error for r in rows if r.poses_of == r.frames_of}
+    assert all(r.points_moved == 0.0 for r in rows if r.poses_of == r.frames_of)
+    swapped = [r for r in rows if r.poses_of != r.frames_of]
+    assert len(swapped) == 6 and all(r.points_moved > 0.0 for r in swapped)
+    assert any(r.pose_error != own[r.poses_of] for r in swapped)
+
+
+def test_a_model_blind_to_its_points_gives_the_same_poses_with_any_frames(trained, monkeypatch):
+    run, data = trained
+    load = module.load_policy
+
+    def blind(path):
+        policy = load(path)
+        k2 = 2 * policy.network.config.points
+        with torch.no_grad():  # LSTM_pt's input weights for the points: the frames reach nothing else
+            policy.network.rnn.modalities[0].weight_ih[:, :k2] = 0.0
+        return policy
+
+    monkeypatch.setattr(module, "load_policy", blind)
+    rows = image_use(run, data, steps=4)
+    own = {r.poses_of: r.pose_error for r in rows if r.poses_of == r.frames_of}
+    assert all(r.pose_error == own[r.poses_of] for r in rows)
+    assert any(r.points_moved > 0.0 for r in rows)  # the points still move; the model ignores them
+
+
+def test_a_missing_run_is_one_line_and_exit_2(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "train.eval.image_use", str(tmp_path / "none"), "--data",
+                           str(tmp_path)], capture_output=True, text=True)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "not a run directory" in done.stderr
