@@ -79,6 +79,24 @@ def test_the_opt_in_reconstruction_decodes_half_size_grey_frames_and_its_loss_fa
     assert torch.allclose(target[:, 0], torch.ones(20)) and float(target[:, 2:].abs().max()) == 0.0
 
 
+def test_input_ratio_feeds_the_models_own_predictions_in_place_of_the_true_poses(stack_data, tmp_path):
+    from train.models.qdm import QDMRNN
+
+    torch.manual_seed(0)
+    images, poses = torch.rand(2, 6, 3, 40, 65), torch.rand(2, 5, 3)
+    moved = poses.clone()
+    moved[:, 1:] += 0.3  # every pose after the first
+    for softmax in (True, False):
+        own = QDMRNN(QDMConfig(**SMALL, softmax=softmax, input_ratio=0.0)).eval()
+        half = QDMRNN(QDMConfig(**SMALL, softmax=softmax, input_ratio=0.5)).eval()
+        half.load_state_dict(own.state_dict())
+        with torch.no_grad():  # ratio 0: only the first true pose goes in, the rest are its predictions
+            assert torch.equal(own(images, poses)[2], own(images, moved)[2])
+            assert not torch.allclose(half(images, poses)[2], half(images, moved)[2])
+    rows = _train(stack_data, tmp_path / "run", epochs=6, input_ratio=0.5)
+    assert rows[-1]["train_loss"] < rows[0]["train_loss"]
+
+
 @pytest.mark.parametrize("ablation", [{"hierarchy": False}, {"softmax": False}, {"horizon": 1}])
 def test_each_ablation_trains_and_its_loss_falls(stack_data, tmp_path, ablation):
     rows = _train(stack_data, tmp_path / "run", epochs=4, **ablation)

@@ -117,11 +117,15 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
         image_noise: Annotated[float, typer.Option("--image-noise",
                                                    help="input image noise std, 0..255 pixel units")] = 0.0,
         image_weight: Annotated[float, typer.Option(
-            "--image-weight", help="ours, not the paper's: weight of a points-to-image reconstruction")] = 0.0) -> None:
+            "--image-weight", help="ours, not the paper's: weight of a points-to-image reconstruction")] = 0.0,
+        input_ratio: Annotated[float, typer.Option(
+            "--input-ratio", help="ours, 1 in the paper: share of the true pose in each training input, "
+                                  "the rest the model's own prediction")] = 1.0) -> None:
     """QDM-RNN (paper 000) on a stack dataset: attention points, hierarchical LSTM, softmax transformation."""
     run_training("qdm", {"hierarchy": hierarchy, "softmax": softmax, "horizon": horizon, "bins": bins,
                          "sigma_bins": sigma_bins, "points": points, "temperature": temperature, "camera": camera,
-                         "pose_noise": pose_noise, "image_noise": image_noise, "image_weight": image_weight},
+                         "pose_noise": pose_noise, "image_noise": image_noise, "image_weight": image_weight,
+                         "input_ratio": input_ratio},
                  data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads)
 
 

@@ -13,6 +13,12 @@ maps each frame's points to the frame, grey and at half size, so that the points
 must say where things are. Without it the encoder here settles on points that do
 not move with the cups (docs/results/qdm/REPORT.md).
 
+Opt-in and not the paper's: `input_ratio < 1` feeds each step's pose input as
+that share of the true pose plus the rest of the model's own last prediction
+(eipl's `input_param`, from the same lab's toolkit). A model fed only the true
+pose can copy the pose history and never need its camera; one fed partly its
+own predictions pays in training for a wrong first move.
+
 Ablations (paper 000, Table I): `hierarchy=False` (one LSTM), `softmax=False`
 (one regression output per value, MSE) and `horizon=1`.
 """
@@ -49,13 +55,15 @@ class QDMConfig:
     pose_noise: float = 0.0  # training noise on input poses: std in normalized [0, 1] units
     image_noise: float = 0.0  # training noise on input images: std in 0..255 pixel values
     image_weight: float = 0.0  # ours, off in the paper: weight of the points-to-image reconstruction (MSE)
+    input_ratio: float = 1.0  # ours, 1 in the paper: share of the true pose in each training input (eipl input_param)
 
     def __post_init__(self) -> None:
         checks = {"points": self.points >= 1, "modality_hidden": self.modality_hidden >= 1,
                   "union_hidden": self.union_hidden >= 1, "bins": self.bins >= 2,
                   "sigma_bins": self.sigma_bins > 0, "horizon": self.horizon >= 1,
                   "temperature": self.temperature > 0, "pose_noise": self.pose_noise >= 0,
-                  "image_noise": self.image_noise >= 0, "image_weight": self.image_weight >= 0}
+                  "image_noise": self.image_noise >= 0, "image_weight": self.image_weight >= 0,
+                  "input_ratio": 0 <= self.input_ratio <= 1}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             from train.errors import TrainError
@@ -129,13 +137,24 @@ class QDMRNN(nn.Module):
         encoded = self.encoder(images.flatten(0, 1)).reshape(batch, frames, -1)  # one CNN call for all frames
         state = self.initial_state(batch, images.device)
         hidden_pt, hidden_pose = [], []
+        ratio, pose = self.config.input_ratio, poses[:, 0]
         for s in range(frames - 1):
-            (h_pt, h_pose), state = self.rnn([encoded[:, s], poses[:, s]], state)
+            if s > 0:
+                own = 0.0 if ratio >= 1 else self._last_pose(hidden_pose[-1])
+                pose = poses[:, s] if ratio >= 1 else ratio * poses[:, s] + (1 - ratio) * own
+            (h_pt, h_pose), state = self.rnn([encoded[:, s], pose], state)
             hidden_pt.append(h_pt)
             hidden_pose.append(h_pose)
         # the heads run once over all steps: one (B*S, hidden) x (hidden, T*3*N) product, not S small ones
         decoded_points, pose_outputs = self._decode([torch.stack(hidden_pt, 1), torch.stack(hidden_pose, 1)])
         return encoded, decoded_points, pose_outputs
+
+    def _last_pose(self, h_pose: torch.Tensor) -> torch.Tensor:
+        """(B, 3) the predicted pose at t+T, normalized: the distributions' means (differentiable)."""
+        outputs = self.pose_head(h_pose).view(h_pose.shape[0], self.config.horizon, POSE_DIMS, -1)[:, -1]
+        if not self.config.softmax:
+            return outputs[..., 0]
+        return (torch.softmax(outputs, dim=-1) * self.transform.centres).sum(-1)
 
     @torch.no_grad()
     def step(self, image: torch.Tensor, pose: torch.Tensor, state: list) -> tuple[torch.Tensor, torch.Tensor, list]:
