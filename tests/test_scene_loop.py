@@ -128,7 +128,7 @@ def test_the_expert_makes_the_same_motion_at_50_and_70_hz(scenes) -> None:
 
 
 def test_the_stack_expert_lifts_only_once_the_measured_closure_has_settled(monkeypatch) -> None:
-    monkeypatch.setattr(stack_expert, "CLOSE_S", 0.05)  # far shorter than the 0.4 s the fingers need
+    monkeypatch.setattr(stack_expert, "CLOSE_S", 0.02)  # far shorter than the ~0.15 s the fingers need
     scene = StackScene(timestep=0.002, render_size=(16, 26), store_size=(16, 26))
     try:
         obs = scene.reset("C", 0, images=False)
@@ -140,7 +140,7 @@ def test_the_stack_expert_lifts_only_once_the_measured_closure_has_settled(monke
             closures.append(float(frame.obs["obs/gripper"][0]))
             heights.append(float(frame.action["action/ee_pos"][2]))
         held = expert._ends[2] - expert._ends[1]
-        assert nominal_close < 0.1 and held > 0.3  # the grasp leg waited for the fingers
+        assert nominal_close < 0.05 and held > 0.15  # the grasp leg waited for the fingers
         closing = int(np.argmax(np.array(closures) > 0.05))
         rise = closing + 1 + int(np.argmax(np.diff(heights[closing:]) > 1e-4))  # first frame the target goes up
         assert closures[rise] > 0.3 and abs(closures[rise] - closures[rise - 1]) < 0.02

@@ -58,7 +58,8 @@ def fit_normalization(samples: list[Sample], config: QDMConfig) -> dict[str, Any
 
 
 def build(config: QDMConfig, normalization: dict[str, Any]) -> nn.Module:
-    network = QDMRNN(config, tuple(normalization["image_hw"]))
+    hw = normalization.get("image_hw")  # only the reconstruction (image_weight > 0) needs the frame size
+    network = QDMRNN(config, None if hw is None else tuple(hw))
     network.register_buffer("pose_low", torch.tensor(normalization["pose"]["low"], dtype=torch.float32))
     network.register_buffer("pose_high", torch.tensor(normalization["pose"]["high"], dtype=torch.float32))
     return network
