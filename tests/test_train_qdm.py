@@ -171,3 +171,34 @@ def test_input_noise_changes_the_inputs_reproducibly_per_seed_and_never_in_evalu
     assert not torch.equal(clean, noisy)
     assert torch.equal(noisy, spec.losses(network, batch, config, 7)["loss"])
     assert torch.equal(clean, spec.losses(network, batch, QDMConfig(**SMALL), 7)["loss"])  # no noise asked: none
+
+
+@pytest.mark.slow
+def test_the_qdm_encoder_can_learn_where_the_cups_are_when_asked_directly(tmp_path):
+    """The full-size qdm runs ignore their camera (docs/results/qdm): not for want of capacity. With the
+    stack's position as the target, the encoder's points move onto the cups (x ordered A < C < E, as the
+    cups stand in the head camera's image) within 150 Adam steps at the default temperature."""
+    from dpl_data.dataset import open_dataset
+    from train.models.qdm import PointEncoder
+
+    record_stack(tmp_path / "stack", ["A", "C", "E"], steps=2)
+    dataset = open_dataset(tmp_path / "stack")
+    frames, targets = [], []
+    for entry in dataset.episodes:
+        with dataset.open_episode(entry) as episode:
+            frames.append(torch.from_numpy(episode.frames("head")[()][:1]))
+        targets.append(float(entry["position_value"]))
+    images = torch.cat(frames).permute(0, 3, 1, 2).float() / 255.0
+    torch.manual_seed(0)
+    encoder, head = PointEncoder(5, QDMConfig().temperature), torch.nn.Linear(10, 1)
+    optimizer = torch.optim.Adam([*encoder.parameters(), *head.parameters()], lr=1e-3)
+    for _ in range(150):
+        loss = ((head(encoder(images).flatten(1))[:, 0] - torch.tensor(targets)) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    with torch.no_grad():
+        x = encoder(images)[:, :, 0]  # (3 positions, 5 points)
+    assert loss.item() < 1e-4
+    moved = [k for k in range(5) if x[0, k] + 0.1 < x[1, k] and x[1, k] + 0.1 < x[2, k]]
+    assert moved, x  # at least one point follows the cups from A through C to E
