@@ -119,13 +119,13 @@ class QDMRNN(nn.Module):
 
     def _decode(self, outputs: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         h_pt, h_pose = outputs
-        points = torch.sigmoid(self.point_head(h_pt))
+        return torch.sigmoid(self.point_head(h_pt)), self._pose_outputs(h_pose)
+
+    def _pose_outputs(self, h_pose: torch.Tensor) -> torch.Tensor:
+        """(..., hidden) -> (..., T, 3, N) logits, or (..., T, 3) values without the softmax transformation."""
         poses = self.pose_head(h_pose)
-        if self.config.softmax:
-            poses = poses.view(*poses.shape[:-1], self.config.horizon, POSE_DIMS, self.config.bins)
-        else:
-            poses = poses.view(*poses.shape[:-1], self.config.horizon, POSE_DIMS)
-        return points, poses
+        per_value = (self.config.bins,) if self.config.softmax else ()
+        return poses.view(*poses.shape[:-1], self.config.horizon, POSE_DIMS, *per_value)
 
     def forward(self, images: torch.Tensor, poses: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """images (B, S+1, 3, H, W) in [0, 1] (frames 0, T, .., S*T); poses (B, S, 3) normalized.
@@ -137,23 +137,27 @@ class QDMRNN(nn.Module):
         encoded = self.encoder(images.flatten(0, 1)).reshape(batch, frames, -1)  # one CNN call for all frames
         state = self.initial_state(batch, images.device)
         hidden_pt, hidden_pose = [], []
-        ratio, pose = self.config.input_ratio, poses[:, 0]
+        ratio, own_outputs = self.config.input_ratio, []  # with input_ratio < 1 the pose head runs in the loop
         for s in range(frames - 1):
-            if s > 0:
-                own = 0.0 if ratio >= 1 else self._last_pose(hidden_pose[-1])
-                pose = poses[:, s] if ratio >= 1 else ratio * poses[:, s] + (1 - ratio) * own
+            pose = poses[:, s]
+            if own_outputs:
+                pose = ratio * pose + (1 - ratio) * self._mean_pose(own_outputs[-1][:, -1])
             (h_pt, h_pose), state = self.rnn([encoded[:, s], pose], state)
             hidden_pt.append(h_pt)
             hidden_pose.append(h_pose)
-        # the heads run once over all steps: one (B*S, hidden) x (hidden, T*3*N) product, not S small ones
-        decoded_points, pose_outputs = self._decode([torch.stack(hidden_pt, 1), torch.stack(hidden_pose, 1)])
-        return encoded, decoded_points, pose_outputs
+            if ratio < 1:
+                own_outputs.append(self._pose_outputs(h_pose))
+        points = torch.sigmoid(self.point_head(torch.stack(hidden_pt, 1)))
+        if own_outputs:  # computed step by step already: not again
+            return encoded, points, torch.stack(own_outputs, 1)
+        # the pose head runs once over all steps: one (B*S, hidden) x (hidden, T*3*N) product, not S small ones
+        return encoded, points, self._pose_outputs(torch.stack(hidden_pose, 1))
 
-    def _last_pose(self, h_pose: torch.Tensor) -> torch.Tensor:
-        """(B, 3) the predicted pose at t+T, normalized: the distributions' means (differentiable)."""
-        outputs = self.pose_head(h_pose).view(h_pose.shape[0], self.config.horizon, POSE_DIMS, -1)[:, -1]
+    def _mean_pose(self, outputs: torch.Tensor) -> torch.Tensor:
+        """(B, 3, N) logits (or (B, 3) values) of one predicted pose -> (B, 3) normalized: the distributions'
+        means, differentiable (the decoded mode is not)."""
         if not self.config.softmax:
-            return outputs[..., 0]
+            return outputs
         return (torch.softmax(outputs, dim=-1) * self.transform.centres).sum(-1)
 
     @torch.no_grad()
