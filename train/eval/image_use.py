@@ -44,16 +44,17 @@ class ImageUse:
 def _rollout(network: QDMRNN, frames: np.ndarray, poses: np.ndarray, steps: int) -> tuple[float, np.ndarray]:
     """Teacher-forced steps: (mean pose error, points (steps, K, 2))."""
     horizon, low, span = network.config.horizon, network.pose_low, network.pose_high - network.pose_low
-    state, errors, points = network.initial_state(1), [], []
+    images = torch.from_numpy(np.ascontiguousarray(frames[: steps * horizon: horizon])).permute(0, 3, 1, 2)
+    images = images.float() / 255.0
+    state, errors = network.initial_state(1), []
     for s in range(steps):
-        image = torch.from_numpy(np.ascontiguousarray(frames[s * horizon])).permute(2, 0, 1)[None].float() / 255.0
         pose = (torch.from_numpy(poses[s * horizon]) - low) / span
-        predicted, _, state = network.step(image, pose[None], state)
-        with torch.no_grad():
-            points.append(network.encoder(image)[0].numpy())  # what it sees (step returns the points at t+T)
+        predicted, _, state = network.step(images[s: s + 1], pose[None], state)
         truth = (torch.from_numpy(poses[s * horizon + 1: (s + 1) * horizon + 1]) - low) / span
         errors.append(float((predicted[0] - truth).abs().mean()))
-    return float(np.mean(errors)), np.asarray(points)
+    with torch.no_grad():  # what it sees, in one call (step returns the decoded points at t+T)
+        points = network.encoder(images).numpy()
+    return float(np.mean(errors)), points
 
 
 def image_use(run: Path, data: Path, steps: int = 15) -> list[ImageUse]:
