@@ -26,9 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
-from augment.resample import interpolate_linear, resample_to, speed_positions
+from augment.resample import interpolate_linear, speed_positions
 from dpl_data.dataset import open_dataset
-from train.eval.trajectory_error import HUMAN_STREAMS, RESAMPLED_POINTS, TIME_SCALES, run_predictor, trajectory_error
+from train.eval.trajectory_error import (
+    HUMAN_STREAMS,
+    TIME_SCALES,
+    point_distances,
+    run_predictor,
+    trajectory_error,
+)
 from train.policy import load_policy
 
 RATE_HZ = 50.0
@@ -87,11 +93,7 @@ def _mean_std(values, digits: int) -> str:
 
 def along_trajectory(recorded: np.ndarray, generated: np.ndarray, bins: int = 10) -> np.ndarray:
     """The per-point distances of eq. (3) averaged in `bins` bins of the 100 resampled points."""
-    keep = np.all(np.isfinite(generated), axis=1)
-    if len(recorded) == len(generated):
-        recorded = recorded[keep]
-    a, b = resample_to(recorded, RESAMPLED_POINTS), resample_to(generated[keep], RESAMPLED_POINTS)
-    return np.linalg.norm(a - b, axis=1).reshape(bins, -1).mean(1)
+    return point_distances(recorded, generated).reshape(bins, -1).mean(1)
 
 
 def describe_errors(out: Path, test: list[dict], train: list[dict]) -> None:

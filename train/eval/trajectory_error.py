@@ -43,8 +43,8 @@ def resampled(values: np.ndarray, points: int = RESAMPLED_POINTS) -> np.ndarray:
     return resample_to(values, points)
 
 
-def trajectory_error(recorded: np.ndarray, generated: np.ndarray, points: int = RESAMPLED_POINTS) -> float:
-    """Eq. (3) of paper 002 between two (T, D) trajectories (any lengths), after resampling both to `points`.
+def point_distances(recorded: np.ndarray, generated: np.ndarray, points: int = RESAMPLED_POINTS) -> np.ndarray:
+    """(points,) the distances inside eq. (3) between two (T, D) trajectories resampled to `points`.
 
     Rows where the generated trajectory is not finite (an LSTM's last n_x - n_y frames) are left out first.
     """
@@ -54,7 +54,12 @@ def trajectory_error(recorded: np.ndarray, generated: np.ndarray, points: int = 
     if len(recorded) == len(generated):  # frame for frame: compare the frames that have a prediction
         recorded = recorded[keep]
     a, b = resampled(recorded, points), resampled(generated[keep], points)
-    return float(np.mean(np.linalg.norm(a - b, axis=1)))
+    return np.linalg.norm(a - b, axis=1)
+
+
+def trajectory_error(recorded: np.ndarray, generated: np.ndarray, points: int = RESAMPLED_POINTS) -> float:
+    """Eq. (3) of paper 002 between two (T, D) trajectories (any lengths): the mean of `point_distances`."""
+    return float(np.mean(point_distances(recorded, generated, points)))
 
 
 def held_out_episodes(data: Path, split: str = "test") -> list[tuple[np.ndarray, np.ndarray]]:
