@@ -27,13 +27,15 @@ processes with glibc told to keep freed memory instead of returning it to the
 kernel (MALLOC_MMAP_THRESHOLD_, MALLOC_TRIM_THRESHOLD_), which spares the page
 faults of re-touching every step's feature maps. `--profile` prints where one
 batched step spends its time instead (torch.profiler; forward by part of the
-network, backward by operation).
+network, backward by operation). `--precision bf16` runs the forward pass
+under bfloat16 autocast, as `dpl train ssarnn --precision bf16` does, and adds
+a bfloat16 matmul reference beside the float32 one.
 
 Goals (issue 9): batched at least 1.5x the frames/s of frame by frame at no
 more memory; achieved FLOP/s at least 70 % of matmul's.
 
 Usage: python bench/train_ssarnn.py [--frames 200] [--steps 3] [--threads N] [--repeats 1]
-                                   [--keep-freed-memory] [--profile]
+                                   [--precision fp32|bf16] [--keep-freed-memory] [--profile]
 """
 
 from __future__ import annotations
@@ -54,11 +56,11 @@ IMAGE_HW = (64, 64)  # paper 001, Sec. IV-A
 KEEP_FREED_MEMORY = {"MALLOC_MMAP_THRESHOLD_": str(2**40), "MALLOC_TRIM_THRESHOLD_": str(2**40)}
 
 
-def matmul_flops(threads: int, size: int = 1024, seconds: float = 2.0) -> float:
+def matmul_flops(threads: int, size: int = 1024, seconds: float = 2.0, dtype: str = "fp32") -> float:
     import torch
 
     torch.set_num_threads(threads)
-    a, b = torch.rand(size, size), torch.rand(size, size)
+    a, b = (torch.rand(size, size, dtype={"fp32": torch.float32, "bf16": torch.bfloat16}[dtype]) for _ in range(2))
     torch.mm(a, b)
     count, began = 0, time.perf_counter()
     while time.perf_counter() - began < seconds:
@@ -81,7 +83,8 @@ def _problem(frames: int):
     return network, optimizer, images, joints, torch.ones(BATCH, frames - 1)
 
 
-def _training_step(frame_by_frame: bool, frames: int):
+def _training_step(frame_by_frame: bool, frames: int, precision: str = "fp32"):
+    import torch
     from torch.autograd.profiler import record_function
 
     from train.models.ssarnn import ssarnn_losses
@@ -89,9 +92,10 @@ def _training_step(frame_by_frame: bool, frames: int):
     network, optimizer, images, joints, mask = _problem(frames)
 
     def step() -> None:  # the labels are for --profile and cost nothing without a profiler
-        outputs = network(images, joints, frame_by_frame=frame_by_frame)
-        with record_function("losses"):
-            loss = ssarnn_losses(network, outputs, images, joints, mask)["loss"].sum()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):  # as the trainer does
+            outputs = network(images, joints, frame_by_frame=frame_by_frame)
+            with record_function("losses"):
+                loss = ssarnn_losses(network, outputs, images, joints, mask)["loss"].sum()
         optimizer.zero_grad(set_to_none=True)
         with record_function("backward"):
             loss.backward()
@@ -101,12 +105,13 @@ def _training_step(frame_by_frame: bool, frames: int):
     return network, step
 
 
-def _measure(frame_by_frame: bool, frames: int, steps: int, threads: int, queue: multiprocessing.Queue) -> None:
+def _measure(frame_by_frame: bool, frames: int, steps: int, threads: int, precision: str,
+             queue: multiprocessing.Queue) -> None:
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
     torch.set_num_threads(threads)
-    _, step = _training_step(frame_by_frame, frames)
+    _, step = _training_step(frame_by_frame, frames, precision)
     with FlopCounterMode(display=False) as counter:
         step()  # also the warm-up
     began, cpu_began = time.perf_counter(), time.process_time()
@@ -116,13 +121,14 @@ def _measure(frame_by_frame: bool, frames: int, steps: int, threads: int, queue:
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     queue.put({"frames_per_s": BATCH * frames * steps / seconds, "peak_mb": peak_mb,
                "frames_per_cpu_s": BATCH * frames * steps / cpu_seconds,
-               "flops_per_s": counter.get_total_flops() * steps / seconds, "matmul": matmul_flops(threads)})
+               "flops_per_s": counter.get_total_flops() * steps / seconds, "matmul": matmul_flops(threads),
+               "matmul_bf16": matmul_flops(threads, dtype="bf16") if precision == "bf16" else None})
 
 
-def run(frame_by_frame: bool, frames: int, steps: int, threads: int) -> dict[str, float]:
+def run(frame_by_frame: bool, frames: int, steps: int, threads: int, precision: str = "fp32") -> dict[str, float]:
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()
-    process = context.Process(target=_measure, args=(frame_by_frame, frames, steps, threads, queue))
+    process = context.Process(target=_measure, args=(frame_by_frame, frames, steps, threads, precision, queue))
     process.start()
     result = queue.get()
     process.join()
@@ -138,7 +144,7 @@ def _label(module, label: str) -> None:
     module.register_forward_hook(lambda m, i, o: scope["r"].__exit__(None, None, None))
 
 
-def profile(frames: int, threads: int) -> list[tuple[str, float]]:
+def profile(frames: int, threads: int, precision: str = "fp32") -> list[tuple[str, float]]:
     """(part, seconds) of one batched training step: forward by part of the network, backward by operation."""
     import torch
     from torch.autograd.profiler import record_function
@@ -146,7 +152,7 @@ def profile(frames: int, threads: int) -> list[tuple[str, float]]:
     from torch.profiler import profile as torch_profile
 
     torch.set_num_threads(threads)
-    network, step = _training_step(False, frames)
+    network, step = _training_step(False, frames, precision)
     modules = {"encoder.points": "points CNN", "encoder.features": "features CNN", "decoder.heatmap": "heatmaps",
                "decoder": "decoder", "rnn": "LSTM cells"}
     for name, label in modules.items():
@@ -192,35 +198,43 @@ def profile(frames: int, threads: int) -> list[tuple[str, float]]:
     return rows
 
 
+def bf16_reference(r: dict[str, float]) -> str:
+    if r["matmul_bf16"] is None:
+        return ""
+    return f"= {r['flops_per_s'] / r['matmul_bf16']:5.1%} of bf16 matmul ({r['matmul_bf16'] / 1e9:.1f} GFLOP/s)  "
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200, help="time steps per sequence")
     parser.add_argument("--steps", type=int, default=3, help="timed training steps per variant")
     parser.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--repeats", type=int, default=1, help="alternating runs per variant; the best is kept")
+    parser.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
+                        help="bf16: bfloat16 autocast of the forward pass")
     parser.add_argument("--keep-freed-memory", action="store_true", help="glibc keeps freed memory (no trimming)")
     parser.add_argument("--profile", action="store_true", help="where one batched step spends its time")
     args = parser.parse_args()
     if args.keep_freed_memory:
         os.environ.update(KEEP_FREED_MEMORY)  # the spawned processes start with it
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; batch {BATCH} x {args.frames} frames "
-          f"of 64x64 stereo, {args.steps} timed steps, {args.threads} threads"
+          f"of 64x64 stereo, {args.steps} timed steps, {args.threads} threads, {args.precision}"
           f"{', freed memory kept' if args.keep_freed_memory else ''}")
     if args.profile:
-        rows = profile(args.frames, args.threads)
+        rows = profile(args.frames, args.threads, args.precision)
         for label, seconds in rows:
             print(f"{label:>58}: {seconds * 1e3:9.1f} ms  {seconds / rows[-1][1]:6.1%}")
         return
     runs: dict[str, list[dict[str, float]]] = {"batched CNN": [], "frame by frame": []}
     for _ in range(args.repeats):
-        runs["batched CNN"].append(run(False, args.frames, args.steps, args.threads))
-        runs["frame by frame"].append(run(True, args.frames, args.steps, args.threads))
+        runs["batched CNN"].append(run(False, args.frames, args.steps, args.threads, args.precision))
+        runs["frame by frame"].append(run(True, args.frames, args.steps, args.threads, args.precision))
     best = {name: max(results, key=lambda r: r["frames_per_s"]) for name, results in runs.items()}
     for name, r in best.items():
         spread = ", ".join(f"{x['frames_per_s']:.1f}" for x in runs[name])
         print(f"{name:>15}: {r['frames_per_s']:7.1f} frames/s  peak RSS {r['peak_mb']:7.0f} MB  "
               f"{r['flops_per_s'] / 1e9:6.2f} GFLOP/s = {r['flops_per_s'] / r['matmul']:5.1%} of matmul "
-              f"({r['matmul'] / 1e9:.1f} GFLOP/s)  {r['frames_per_cpu_s']:.1f} frames per CPU-s  "
+              f"({r['matmul'] / 1e9:.1f} GFLOP/s)  {bf16_reference(r)}{r['frames_per_cpu_s']:.1f} frames per CPU-s  "
               f"[runs: {spread} frames/s]")
     batched, single = best["batched CNN"], best["frame by frame"]
     print(f"throughput ratio batched / frame by frame: {batched['frames_per_s'] / single['frames_per_s']:.2f}x "

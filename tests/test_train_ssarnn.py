@@ -38,9 +38,10 @@ def _config(model: int, **extra) -> SSARNNConfig:
     return SSARNNConfig(**resolve_table_row(model, None, None, None), **{**SMALL, **extra})
 
 
-def _train(data: Path, out: Path, config: SSARNNConfig, epochs: int, lr: float = 3e-3) -> list[dict[str, float]]:
+def _train(data: Path, out: Path, config: SSARNNConfig, epochs: int, lr: float = 3e-3,
+           precision: str = "fp32") -> list[dict[str, float]]:
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=2, learning_rate=lr, seed=0,
-                           checkpoint_every=epochs, device="cpu", threads=1)
+                           checkpoint_every=epochs, device="cpu", threads=1, precision=precision)
     return train(model_spec("ssarnn"), config, options).rows
 
 
@@ -182,10 +183,32 @@ def test_dpl_train_ssarnn_without_a_dataset_says_how_to_record_one(tmp_path) -> 
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+def test_bf16_trains_in_bfloat16_and_its_loss_falls(towel_data, tmp_path) -> None:
+    """--precision bf16: the same run's losses move off float32's (the forward pass really is bfloat16) but stay
+    within 2 %, the loss falls, and config.json records the precision."""
+    fp32 = _train(towel_data, tmp_path / "fp32", _config(6), epochs=3)
+    bf16 = _train(towel_data, tmp_path / "bf16", _config(6), epochs=3, precision="bf16")
+    assert bf16[0]["train_loss"] != fp32[0]["train_loss"]
+    assert bf16[0]["train_loss"] == pytest.approx(fp32[0]["train_loss"], rel=0.02)
+    assert bf16[-1]["train_loss"] < bf16[0]["train_loss"]
+    assert bf16[-1]["train_joint_error"] < bf16[0]["train_joint_error"]
+    assert json.loads((tmp_path / "bf16" / "config.json").read_text())["training"]["precision"] == "bf16"
+
+
+def test_dpl_train_refuses_an_unknown_precision_in_one_line(towel_data, tmp_path) -> None:
+    result = subprocess.run([sys.executable, "-m", "dpl_data.cli", "train", "ssarnn", "--data", str(towel_data),
+                             "--out", str(tmp_path / "run"), "--model", "1", "--precision", "fp16"],
+                            capture_output=True, text=True)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.strip().splitlines() == ["dpl: error: unknown precision 'fp16'; precisions: fp32, bf16"]
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.slow
-def test_overfit_on_one_episode_reaches_a_small_joint_error(towel_data, tmp_path) -> None:
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_overfit_on_one_episode_reaches_a_small_joint_error(towel_data, tmp_path, precision) -> None:
     """Model 6 on episode A alone: the joint error falls below 0.05 in normalized [-1, 1] units (2.5 % of
-    the range)."""
+    the range), in float32 and with bfloat16 autocast."""
     spec, dataset = model_spec("ssarnn"), Dataset(towel_data)
     config = SSARNNConfig(**SMALL)
     samples = spec.load_samples(dataset, config, "train")[:1]
@@ -193,7 +216,8 @@ def test_overfit_on_one_episode_reaches_a_small_joint_error(towel_data, tmp_path
     optimizer = torch.optim.Adam(network.parameters(), lr=3e-3)
     batch = spec.collate(samples, config)
     for _ in range(300):
-        losses = spec.losses(network, batch, config, None)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+            losses = spec.losses(network, batch, config, None)
         optimizer.zero_grad()
         losses["loss"].sum().backward()
         optimizer.step()

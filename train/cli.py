@@ -37,17 +37,19 @@ SeedOpt = Annotated[int, typer.Option("--seed", help="initialization, shuffling 
 EveryOpt = Annotated[int, typer.Option("--checkpoint-every", help="epochs between checkpoint.pt writes")]
 DeviceOpt = Annotated[str, typer.Option("--device", help="auto | cpu | cuda")]
 ThreadsOpt = Annotated[int | None, typer.Option("--threads", help="torch CPU threads (default: the model's)")]
+PrecisionOpt = Annotated[str, typer.Option("--precision", help="fp32 | bf16 (bfloat16 autocast of the forward pass)")]
 
 
 def run_training(model: str, config_values: dict[str, Any], data: Path | None, epochs: int | None, quick: bool,
                  out: Path | None, resume: bool, batch_size: int | None, lr: float | None, seed: int,
-                 checkpoint_every: int, device: str, threads: int | None = None) -> None:
+                 checkpoint_every: int, device: str, threads: int | None = None, precision: str = "fp32") -> None:
     """The shared body of every `dpl train MODEL` command."""
     from train.models import model_spec
     from train.run_dir import latest_run, new_run_path
-    from train.trainer import TrainOptions
+    from train.trainer import TrainOptions, check_precision
 
     spec = model_spec(model)
+    check_precision(precision)
     data = data if data is not None else data_root() / spec.task
     if not (data / "dataset.json").is_file():
         raise TrainError(f"{data}: no dataset; record one with `dpl record --task {spec.task}` "
@@ -64,7 +66,7 @@ def run_training(model: str, config_values: dict[str, Any], data: Path | None, e
     config = spec.config(**config_values)
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=batch_size or spec.batch_size,
                            learning_rate=lr or spec.learning_rate, seed=seed, checkpoint_every=checkpoint_every,
-                           device=device, resume=resume, threads=threads)
+                           device=device, resume=resume, threads=threads, precision=precision)
     if options.batch_size < 1 or not options.learning_rate > 0:
         raise TrainError(f"--batch-size must be >= 1 and --lr > 0, "
                          f"got {options.batch_size} and {options.learning_rate}")
@@ -102,6 +104,7 @@ def _train_with_progress(spec: Any, config: Any, options: Any) -> None:
 def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False, out: OutOpt = None,
         resume: ResumeOpt = False, batch_size: BatchOpt = None, lr: LrOpt = None, seed: SeedOpt = 0,
         checkpoint_every: EveryOpt = 50, device: DeviceOpt = "auto", threads: ThreadsOpt = None,
+        precision: PrecisionOpt = "fp32",
         hierarchy: Annotated[bool, typer.Option("--hierarchy/--no-hierarchy", help="ablation: one LSTM")] = True,
         softmax: Annotated[bool, typer.Option("--softmax/--no-softmax",
                                               help="ablation: regress each pose value (MSE)")] = True,
@@ -126,13 +129,15 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
                          "sigma_bins": sigma_bins, "points": points, "temperature": temperature, "camera": camera,
                          "pose_noise": pose_noise, "image_noise": image_noise, "image_weight": image_weight,
                          "input_ratio": input_ratio},
-                 data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads)
+                 data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads,
+                 precision)
 
 
 @app.command()
 def lstm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False, out: OutOpt = None,
          resume: ResumeOpt = False, batch_size: BatchOpt = None, lr: LrOpt = None, seed: SeedOpt = 0,
          checkpoint_every: EveryOpt = 10, device: DeviceOpt = "auto", threads: ThreadsOpt = None,
+         precision: PrecisionOpt = "fp32",
          nx: Annotated[int, typer.Option("--nx", help="input window, frames")] = 10,
          ny: Annotated[int, typer.Option("--ny", help="output window, frames (<= nx)")] = 10,
          hidden: Annotated[int, typer.Option("--hidden", help="LSTM units")] = 50,
@@ -144,7 +149,8 @@ def lstm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False
     """Handover LSTM-RNN (paper 002): human palm and elbow windows in, robot joint windows out."""
     run_training("lstm", {"nx": nx, "ny": ny, "hidden": hidden, "stride": stride, "filter_sigma_s": filter_sigma,
                           "input_noise": input_noise},
-                 data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads)
+                 data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads,
+                 precision)
 
 
 @app.command()

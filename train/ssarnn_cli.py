@@ -23,6 +23,7 @@ from train.cli import (
     EveryOpt,
     LrOpt,
     OutOpt,
+    PrecisionOpt,
     QuickOpt,
     ResumeOpt,
     SeedOpt,
@@ -69,6 +70,7 @@ def _say_overlap_source(data: Path | None, overlap_px: int | None) -> None:
 def ssarnn(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False, out: OutOpt = None,
            resume: ResumeOpt = False, batch_size: BatchOpt = None, lr: LrOpt = None, seed: SeedOpt = 0,
            checkpoint_every: EveryOpt = 50, device: DeviceOpt = "auto", threads: ThreadsOpt = None,
+           precision: PrecisionOpt = "fp32",
            model: Annotated[int, typer.Option("--model", help="paper 001 Table I row: 1 SARNN (mono) .. "
                                                                "6 proposed (stereo, variance, disparity)")] = 6,
            camera: Annotated[str | None, typer.Option("--camera", help="mono | stereo (default: the row's)")] = None,
@@ -97,4 +99,4 @@ def ssarnn(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = Fal
                   alpha_joint=alpha_joint, alpha_x=alpha_x, alpha_y=alpha_y, image_noise=image_noise,
                   joint_noise=joint_noise)
     run_training("ssarnn", values, data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device,
-                 threads)
+                 threads, precision)

@@ -53,6 +53,8 @@ class TrainOptions:
     epochs: passes over the training samples. batch_size: samples per Adam step.
     checkpoint_every: epochs between checkpoint.pt writes (and one at the end).
     device: "cpu", "cuda" or "auto" (CUDA when present).
+    precision: "fp32", or "bf16" for bfloat16 autocast of the forward pass (weights, Adam and the losses'
+    reductions stay float32; on a CPU with AMX the convolutions run about 2.4x faster for ssarnn).
     """
 
     data: Path
@@ -65,6 +67,7 @@ class TrainOptions:
     device: str = "auto"
     resume: bool = False
     threads: int | None = None  # torch CPU threads (None: the model's preference, else torch's default)
+    precision: str = "fp32"
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -96,6 +99,20 @@ def _device(name: str, rank: int) -> torch.device:
     return torch.device("cpu")
 
 
+PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}
+
+
+def check_precision(name: str) -> None:
+    if name not in PRECISIONS:
+        raise TrainError(f"unknown precision {name!r}; precisions: {', '.join(PRECISIONS)}")
+
+
+def _autocast(device: torch.device, precision: str) -> torch.autocast:
+    """The forward pass's arithmetic: autocast to bfloat16 for "bf16", a no-op for "fp32"."""
+    dtype = PRECISIONS[precision]
+    return torch.autocast(device.type, dtype=dtype or torch.bfloat16, enabled=dtype is not None)
+
+
 def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
     return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
 
@@ -119,13 +136,15 @@ def _batches(count: int, batch_size: int, generator: torch.Generator, world: int
 
 @torch.no_grad()
 def evaluate(spec: ModelSpec, network: nn.Module, samples: list[Sample], config: Any, batch_size: int,
-             device: torch.device) -> dict[str, float]:
+             device: torch.device, precision: str = "fp32") -> dict[str, float]:
     """Mean per-sample losses over `samples`, without noise."""
     network.eval()
     sums: dict[str, float] = {}
     for start in range(0, len(samples), batch_size):
         batch = _to(spec.collate(samples[start:start + batch_size], config), device)
-        for key, value in spec.losses(network, batch, config, None).items():
+        with _autocast(device, precision):
+            losses = spec.losses(network, batch, config, None)
+        for key, value in losses.items():
             sums[key] = sums.get(key, 0.0) + float(value.sum())
     return {k: v / len(samples) for k, v in sums.items()}
 
@@ -175,7 +194,8 @@ def _train_epoch(spec: ModelSpec, model: nn.Module, optimizer: torch.optim.Optim
     for chunk in _batches(len(samples), options.batch_size, generator, world):
         noise_seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator))
         batch = _to(spec.collate([samples[int(i)] for i in chunk[rank::world]], config), device)
-        losses = spec.losses(model, batch, config, noise_seed)
+        with _autocast(device, options.precision):
+            losses = spec.losses(model, batch, config, noise_seed)
         optimizer.zero_grad(set_to_none=True)
         (losses["loss"].sum() * (world / len(chunk))).backward()  # DDP averages over ranks: undo it
         optimizer.step()
@@ -202,6 +222,7 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
 
 
 def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progress | None) -> TrainResult:
+    check_precision(options.precision)
     rank, world, device = _start_process(spec, options)
     run = options.out
     config, normalization, checkpoint = _open_run(spec, config, run, options.resume)
@@ -243,7 +264,7 @@ def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progre
         means = _train_epoch(spec, model, optimizer, generator, train_samples, config, options, device, rank, world)
         row: dict[str, float] = {"epoch": epoch, **{f"train_{k}": v for k, v in means.items()}}
         if valid_samples:
-            valid = evaluate(spec, network, valid_samples, config, options.batch_size, device)
+            valid = evaluate(spec, network, valid_samples, config, options.batch_size, device, options.precision)
             row.update({f"valid_{k}": v for k, v in valid.items()})
         row["seconds"] = time.perf_counter() - began
         rows.append(row)
