@@ -1,4 +1,5 @@
-"""image_use: a model whose LSTM cannot see its points does the same with any frames; one that can does not."""
+"""image_use: a model whose LSTM cannot see its points does the same with any frames; one that can does not.
+`--weights last` (image_use and dpl eval) reads checkpoint.pt instead of best.pt."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from train.eval import image_use as module
 from train.eval.image_use import image_use
 from train.models import model_spec
 from train.models.qdm import QDMConfig
+from train.run_dir import load_checkpoint, save_checkpoint
 from train.trainer import TrainOptions, train
 
 
@@ -43,8 +45,8 @@ def test_a_model_blind_to_its_points_gives_the_same_poses_with_any_frames(traine
     run, data = trained
     load = module.load_policy
 
-    def blind(path):
-        policy = load(path)
+    def blind(path, weights="best"):
+        policy = load(path, weights)
         k2 = 2 * policy.network.config.points
         with torch.no_grad():  # LSTM_pt's input weights for the points: the frames reach nothing else
             policy.network.rnn.modalities[0].weight_ih[:, :k2] = 0.0
@@ -61,3 +63,40 @@ def test_a_missing_run_is_one_line_and_exit_2(tmp_path):
     done = subprocess.run([sys.executable, "-m", "train.eval.image_use", str(tmp_path / "none"), "--data",
                            str(tmp_path)], capture_output=True, text=True)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "not a run directory" in done.stderr
+
+
+@pytest.fixture()
+def blind_last(trained, tmp_path) -> Path:
+    """A copy of the run whose checkpoint.pt (not best.pt) has LSTM_pt's point input weights zeroed."""
+    run, _ = trained
+    copy = tmp_path / "run"
+    copy.mkdir()
+    for name in ("config.json", "normalization.json", "best.pt"):
+        (copy / name).write_bytes((run / name).read_bytes())
+    checkpoint = load_checkpoint(run / "checkpoint.pt", "qdm")
+    k2 = 2 * checkpoint["config"]["points"]
+    checkpoint["network"]["rnn.modalities.0.weight_ih"][:, :k2] = 0.0
+    save_checkpoint(copy / "checkpoint.pt", checkpoint)
+    return copy
+
+
+def test_weights_last_measures_the_checkpoint_and_best_the_best_weights(trained, blind_last):
+    _, data = trained
+    for weights, blind in (("last", True), ("best", False)):
+        rows = image_use(blind_last, data, steps=4, weights=weights)
+        own = {r.poses_of: r.pose_error for r in rows if r.poses_of == r.frames_of}
+        assert all(r.pose_error == own[r.poses_of] for r in rows) == blind
+
+
+def test_dpl_eval_weights_last_drives_with_the_checkpoint_and_refuses_other_names(blind_last, tmp_path):
+    from train.eval.runner import ControllerRecipe
+
+    for weights, zero in (("last", True), ("best", False)):
+        policy = ControllerRecipe(run=blind_last, model="qdm", weights=weights).build().policy
+        point_inputs = policy.network.rnn.modalities[0].weight_ih[:, :2 * policy.network.config.points]
+        assert bool(torch.all(point_inputs == 0)) == zero
+    done = subprocess.run([sys.executable, "-m", "dpl_data.cli", "eval", str(blind_last), "--weights", "newest",
+                           "--out", str(tmp_path / "eval")], capture_output=True, text=True)
+    assert done.returncode == 2 and done.stderr.strip().splitlines() == [
+        "dpl: error: --weights must be best or last, got 'newest'"]
+    assert not (tmp_path / "eval").exists()

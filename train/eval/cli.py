@@ -33,6 +33,8 @@ def eval_command(
     condition: Annotated[str, typer.Option(help="comma list of neutral, black-bg, lighting, perturb, noise, "
                                                 "obstacle, move-A-E, move-E-A")] = "neutral",
     ensemble: Annotated[bool, typer.Option(help="ACT-style temporal ensembling instead of every-H inference")] = False,
+    weights: Annotated[str, typer.Option(help="best (best.pt) | last (checkpoint.pt, e.g. of a run still "
+                                              "training)")] = "best",
     workers: Annotated[int, typer.Option(help="worker processes (spawned)")] = 1,
     seed: Annotated[int, typer.Option(help="trial i of each cell gets seed + i")] = 0,
     speed: Annotated[float | None, typer.Option(help="handover: the human's time scale 0.4..1.6")] = None,
@@ -55,7 +57,7 @@ def eval_command(
     if (run is None) == (baseline is None):
         raise EvalError("give a run directory or --baseline NAME (none, replay-mean, replay-nearest, expert)")
     if run is not None:
-        recipe, run_task, command_hz, camera_fps = _run_recipe(run, ensemble, command_hz, camera_fps)
+        recipe, run_task, command_hz, camera_fps = _run_recipe(run, ensemble, command_hz, camera_fps, weights)
         task = task or run_task
         out = out or run / "eval"
     else:
@@ -96,18 +98,20 @@ def _offline(run: Path | None, others: list[Path], data: Path | None, out: Path 
     typer.echo(f"wrote trajectory_error.md into {out} ({len(episodes)} test episodes)")
 
 
-def _run_recipe(run: Path, ensemble: bool, command_hz: float | None,
-                camera_fps: float | None) -> tuple[object, str, float | None, float | None]:
+def _run_recipe(run: Path, ensemble: bool, command_hz: float | None, camera_fps: float | None,
+                weights: str = "best") -> tuple[object, str, float | None, float | None]:
     from train.eval.policy_controller import DEFAULT_CAMERA_FPS, DEFAULT_COMMAND_HZ, MODEL_TASK
     from train.eval.runner import ControllerRecipe
     from train.run_dir import read_run
 
+    if weights not in ("best", "last"):
+        raise EvalError(f"--weights must be best or last, got {weights!r}")
     model = str(read_run(run)["model"])
     if model not in MODEL_TASK:
         raise EvalError(f"{run}: a {model!r} run; dpl eval runs {', '.join(MODEL_TASK)}")
     hz = command_hz or DEFAULT_COMMAND_HZ[model]
     fps = camera_fps or min(DEFAULT_CAMERA_FPS[model], hz)
-    return ControllerRecipe(run=run, model=model, ensemble=ensemble), MODEL_TASK[model], hz, fps
+    return ControllerRecipe(run=run, model=model, ensemble=ensemble, weights=weights), MODEL_TASK[model], hz, fps
 
 
 def _data_task(baseline: str | None, data: Path | None, task: str | None) -> str:

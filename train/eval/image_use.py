@@ -8,7 +8,7 @@ demonstrations moves its encoder's attention points but not its poses. Measured 
 the first `steps` inputs, where every demonstration starts from the same pose and
 only the image tells where the cups are.
 
-    python -m train.eval.image_use RUN --data DIR [--steps 15]
+    python -m train.eval.image_use RUN --data DIR [--steps 15] [--weights best|last]
 """
 
 from __future__ import annotations
@@ -57,9 +57,10 @@ def _rollout(network: QDMRNN, frames: np.ndarray, poses: np.ndarray, steps: int)
     return float(np.mean(errors)), points
 
 
-def image_use(run: Path, data: Path, steps: int = 15) -> list[ImageUse]:
-    """Every (poses, frames) pair of `data`'s training episodes, own frames first for each."""
-    policy = load_policy(run)
+def image_use(run: Path, data: Path, steps: int = 15, weights: str = "best") -> list[ImageUse]:
+    """Every (poses, frames) pair of `data`'s training episodes, own frames first for each; `weights`
+    "last" measures checkpoint.pt instead of best.pt."""
+    policy = load_policy(run, weights)
     network = getattr(policy, "network", None)
     if not isinstance(network, QDMRNN):
         raise TrainError(f"{run}: image_use measures qdm runs only")
@@ -88,10 +89,12 @@ def image_use(run: Path, data: Path, steps: int = 15) -> list[ImageUse]:
 
 def main(run: Annotated[Path, typer.Argument(help="a qdm run directory")],
          data: Annotated[Path, typer.Option("--data", help="the dataset it was trained on")],
-         steps: Annotated[int, typer.Option("--steps", help="teacher-forced inputs from the start")] = 15) -> None:
+         steps: Annotated[int, typer.Option("--steps", help="teacher-forced inputs from the start")] = 15,
+         weights: Annotated[str, typer.Option("--weights", help="best (best.pt) | last (checkpoint.pt)")] = "best",
+         ) -> None:
     """Print the pose error and the points' movement with own and swapped frames."""
     try:
-        rows = image_use(run, data, steps)
+        rows = image_use(run, data, steps, weights)
     except DplError as error:  # a bad run or dataset: one line, no traceback
         typer.echo(f"error: {error}", err=True)
         raise typer.Exit(2) from None

@@ -48,8 +48,8 @@ class PolicyController:
         self.inferences = 0
 
     @classmethod
-    def from_run(cls, run: Path, model: str, ensemble: bool = False) -> PolicyController:
-        return cls(load_policy(run), model, ensemble)
+    def from_run(cls, run: Path, model: str, ensemble: bool = False, weights: str = "best") -> PolicyController:
+        return cls(load_policy(run, weights), model, ensemble)
 
     def time_scale(self, scene: Scene, command_hz: float) -> float:
         return command_hz / DEMO_RATE_HZ[self.task]

@@ -29,6 +29,7 @@ class ControllerRecipe:
     run: Path | None = None
     model: str | None = None
     ensemble: bool = False
+    weights: str = "best"  # a run's best.pt, or "last": its checkpoint.pt (a run still training)
     label: str | None = None  # the controller's name in the tables (default: the baseline's or the model's)
 
     def build(self) -> TrialController:
@@ -41,7 +42,7 @@ class ControllerRecipe:
         else:
             from train.eval.policy_controller import PolicyController
 
-            controller = PolicyController.from_run(self.run, self.model, self.ensemble)
+            controller = PolicyController.from_run(self.run, self.model, self.ensemble, self.weights)
         if self.label is not None:
             controller.name = self.label
         return controller
