@@ -100,3 +100,23 @@ def test_dpl_eval_weights_last_drives_with_the_checkpoint_and_refuses_other_name
     assert done.returncode == 2 and done.stderr.strip().splitlines() == [
         "dpl: error: --weights must be best or last, got 'newest'"]
     assert not (tmp_path / "eval").exists()
+
+
+def test_onset_table_puts_each_demonstrations_recorded_y_above_its_predictions(trained):
+    from dpl_data.dataset import open_dataset
+    from train.eval.image_use import onset_table
+    from train.models.qdm_spec import pose_of
+
+    run, data = trained
+    rows = image_use(run, data, steps=4)
+    dataset = open_dataset(data)
+    with dataset.open_episode(dataset.episodes[0]) as episode:  # position A
+        poses = pose_of(episode["obs/ee_pos"][()], episode["obs/gripper"][()])
+    horizon = 3  # QDMConfig's default T
+    assert rows[0].recorded_y == pytest.approx([poses[(s + 1) * horizon, 0] for s in range(4)])
+    own = {r.poses_of: r.predicted_y for r in rows if r.poses_of == r.frames_of}
+    assert any(r.predicted_y != own[r.poses_of] for r in rows if r.poses_of != r.frames_of)
+    lines = onset_table(rows, 3).splitlines()
+    assert lines[0] == "| poses of | frames of | step 0 | step 1 | step 2 |"
+    assert lines[2] == "| A | (recorded) | " + " | ".join(f"{y:.3f}" for y in rows[0].recorded_y[:3]) + " |"
+    assert len(lines) == 2 + 3 + 9  # header, one recorded row per demonstration, nine pairs

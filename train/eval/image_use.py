@@ -8,7 +8,12 @@ demonstrations moves its encoder's attention points but not its poses. Measured 
 the first `steps` inputs, where every demonstration starts from the same pose and
 only the image tells where the cups are.
 
-    python -m train.eval.image_use RUN --data DIR [--steps 15] [--weights best|last]
+    python -m train.eval.image_use RUN --data DIR [--steps 15] [--weights best|last] [--onset 8]
+
+`--onset N` adds a second table: the y (m, the axis the stack's positions lie
+along) that the model predicts for t+T at each of the first N steps, beside the
+recorded one, for every pair. A model that ignores the camera predicts the same
+onset for every frames column; one that ignores the pose, for every poses row.
 """
 
 from __future__ import annotations
@@ -39,22 +44,26 @@ class ImageUse:
     frames_of: str
     pose_error: float
     points_moved: float
+    predicted_y: tuple[float, ...] = ()  # m, the pose of t+T at each step
+    recorded_y: tuple[float, ...] = ()
 
 
-def _rollout(network: QDMRNN, frames: np.ndarray, poses: np.ndarray, steps: int) -> tuple[float, np.ndarray]:
-    """Teacher-forced steps: (mean pose error, points (steps, K, 2))."""
+def _rollout(network: QDMRNN, frames: np.ndarray, poses: np.ndarray,
+             steps: int) -> tuple[float, np.ndarray, tuple[float, ...]]:
+    """Teacher-forced steps: (mean pose error, points (steps, K, 2), predicted y of t+T at each step [m])."""
     horizon, low, span = network.config.horizon, network.pose_low, network.pose_high - network.pose_low
     images = torch.from_numpy(np.ascontiguousarray(frames[: steps * horizon: horizon])).permute(0, 3, 1, 2)
     images = images.float() / 255.0
-    state, errors = network.initial_state(1), []
+    state, errors, predicted_y = network.initial_state(1), [], []
     for s in range(steps):
         pose = (torch.from_numpy(poses[s * horizon]) - low) / span
         predicted, _, state = network.step(images[s: s + 1], pose[None], state)
         truth = (torch.from_numpy(poses[s * horizon + 1: (s + 1) * horizon + 1]) - low) / span
         errors.append(float((predicted[0] - truth).abs().mean()))
+        predicted_y.append(float(predicted[0, -1, 0] * span[0] + low[0]))
     with torch.no_grad():  # what it sees, in one call (step returns the decoded points at t+T)
         points = network.encoder(images).numpy()
-    return float(np.mean(errors)), points
+    return float(np.mean(errors)), points, tuple(predicted_y)
 
 
 def image_use(run: Path, data: Path, steps: int = 15, weights: str = "best") -> list[ImageUse]:
@@ -80,10 +89,11 @@ def image_use(run: Path, data: Path, steps: int = 15, weights: str = "best") -> 
                          f"{network.config.horizon + 1} frames")
     rows = []
     for name, (own_frames, poses) in episodes.items():
-        _, own_points = _rollout(network, own_frames, poses, steps)
+        _, own_points, _ = _rollout(network, own_frames, poses, steps)
+        recorded = tuple(float(poses[(s + 1) * network.config.horizon, 0]) for s in range(steps))
         for other in [name, *(o for o in episodes if o != name)]:
-            error, points = _rollout(network, episodes[other][0], poses, steps)
-            rows.append(ImageUse(name, other, error, float(np.abs(points - own_points).mean())))
+            error, points, predicted = _rollout(network, episodes[other][0], poses, steps)
+            rows.append(ImageUse(name, other, error, float(np.abs(points - own_points).mean()), predicted, recorded))
     return rows
 
 
@@ -91,6 +101,8 @@ def main(run: Annotated[Path, typer.Argument(help="a qdm run directory")],
          data: Annotated[Path, typer.Option("--data", help="the dataset it was trained on")],
          steps: Annotated[int, typer.Option("--steps", help="teacher-forced inputs from the start")] = 15,
          weights: Annotated[str, typer.Option("--weights", help="best (best.pt) | last (checkpoint.pt)")] = "best",
+         onset: Annotated[int, typer.Option("--onset", help="also print the predicted y of the first N steps "
+                                                           "(at most --steps)")] = 0,
          ) -> None:
     """Print the pose error and the points' movement with own and swapped frames."""
     try:
@@ -101,6 +113,23 @@ def main(run: Annotated[Path, typer.Argument(help="a qdm run directory")],
     typer.echo("| poses of | frames of | pose error | points moved |\n|---|---|---|---|")
     for row in rows:
         typer.echo(f"| {row.poses_of} | {row.frames_of} | {row.pose_error:.4f} | {row.points_moved:.4f} |")
+    if onset > 0:
+        typer.echo("\n" + onset_table(rows, onset))
+
+
+def onset_table(rows: list[ImageUse], steps: int) -> str:
+    """Markdown: per pair, the predicted y [m] of t+T at each of the first `steps` steps, after each poses
+    row's recorded y."""
+    steps = min(steps, len(rows[0].predicted_y))
+    lines = ["| poses of | frames of | " + " | ".join(f"step {s}" for s in range(steps)) + " |",
+             "|---" * (steps + 2) + "|"]
+    for row in rows:
+        if row.frames_of == row.poses_of:
+            lines.append(f"| {row.poses_of} | (recorded) | " + " | ".join(f"{y:.3f}" for y in row.recorded_y[:steps])
+                         + " |")
+        lines.append(f"| {row.poses_of} | {row.frames_of} | "
+                     + " | ".join(f"{y:.3f}" for y in row.predicted_y[:steps]) + " |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
