@@ -75,6 +75,18 @@ def test_a_trial_depends_only_on_its_spec(handover):
     assert not np.array_equal(first.ee_path, other.ee_path)
 
 
+def test_first_success_is_kept_when_the_criterion_is_lost_before_the_end(handover, monkeypatch):
+    """A scene whose criterion holds at the 3rd and 4th checks only: the trial fails, its task time is None,
+    and first_success_s is the 3rd check's time (checks come with the camera frames, here every 1/25 s)."""
+    calls = []
+    monkeypatch.setattr(handover, "success", lambda: calls.append(1) or len(calls) in (3, 4))
+    result = run_trial(handover, HoldStill(), TrialSpec("handover", "1", seed=0, command_hz=50, camera_fps=25))
+    assert not result.success and result.task_time_s is None
+    assert result.first_success_s == pytest.approx(2 / 25 + 1 / 50)  # the check after the frame at t = 0.08 s
+    monkeypatch.setattr(handover, "success", lambda: False)
+    assert run_trial(handover, HoldStill(), TrialSpec("handover", "1", seed=0, command_hz=50)).first_success_s is None
+
+
 class FramePolicy:
     """A fake policy of horizon 3 that records the frames it saw; row h of call n ends in 0.1 + 0.01 n + 0.001 h."""
 

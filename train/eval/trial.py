@@ -10,6 +10,8 @@ condition's events forward by the same factor.
 
 Success is the scene's own criterion at the end of the trial. The task time
 is the first check (one per camera frame) from which success held to the end.
+`first_success_s` is the first check at which it held at all: a trial that
+built the stack and then knocked it over has one, and fails.
 Trials are independent: each one resets the scene with its own seed.
 """
 
@@ -56,7 +58,8 @@ class TrialSpec:
 class TrialResult:
     """What a trial measured. ee_path: (N, 3) [m], one row per command step (and the first obs).
 
-    task_time_s: None when it failed. For the handover: hand-to-palm distance at the handover
+    task_time_s: None when it failed. first_success_s: the first check at which the scene's criterion held,
+    even if it was lost later (None if it never held). For the handover: hand-to-palm distance at the handover
     moment [m] and the arrival lead [s] (robot arrival minus palm stop; negative = early).
     """
 
@@ -71,6 +74,7 @@ class TrialResult:
     hidden: np.ndarray | None = None  # (N, S) the controller's recurrent state per inference, if it has one
     wall_s: float = 0.0
     policy_s: float = 0.0
+    first_success_s: float | None = None
     extras: dict = field(default_factory=dict)
 
 
@@ -138,7 +142,8 @@ def run_trial(scene: Scene, controller: TrialController, spec: TrialSpec) -> Tri
             checks.append((t + period, scene.success()))
     success = scene.success()
     result = TrialResult(spec, controller.name, success, _task_time(checks, success), steps * period,
-                         np.asarray(ee, dtype=np.float32), policy_s=policy_s)
+                         np.asarray(ee, dtype=np.float32), policy_s=policy_s,
+                         first_success_s=next((t for t, held in checks if held), None))
     if spec.task == "handover":
         result.handover_distance_m = scene.handover_distance()
         result.arrival_lead_s = _arrival_lead(np.asarray(ee[1:]), scene, period)
