@@ -197,6 +197,13 @@ def test_success_table_has_a_column_per_controller_and_condition_and_an_average_
     assert [(r["controller"], r["condition"], r["position"], r["successes"]) for r in rows] == [
         ("expert", "neutral", "1", "2"), ("expert", "move-A-E", "1→3", "1"), ("none", "neutral", "1", "0")]
     assert float(rows[0]["mean_task_time_s"]) == pytest.approx(np.mean([r.task_time_s for r in results[:2]]))
+    assert [r["reached"] for r in rows] == ["2", "1", "0"]
+    assert "at some check" not in table  # no trial lost its success: the section is left out
+    results[0].success, results[0].task_time_s = False, None  # as if the expert had undone it before the end
+    table = to_markdown(results)
+    assert "| 1 | 50 (1/2) |  | 0 (0/1) |" in table
+    assert "**Trials that met the criterion at some check, kept or lost by the end (k/n)**" in table
+    assert "| 1 | 2/2 |  | 0/1 |" in table
 
 
 def _dpl(*args: str, cwd: Path) -> subprocess.CompletedProcess:

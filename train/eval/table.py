@@ -4,6 +4,9 @@ Paper 000's Table I gives success in % per position and column, Table III the
 mean task time [s]; paper 002's Table II the hand-to-palm distance. One CSV row
 per (controller, condition, command rate, position) holds all of them; the
 markdown shows success as "% (k/n)" and the mean task time of the successes.
+`reached` counts the trials whose criterion held at some check, kept or lost by
+the end (robomimic and LeRobot stop a rollout at its first success, so this is
+their success); the markdown lists it when some trial lost it.
 A moving-object condition fixes its start, so its row is the direction (A→E).
 """
 
@@ -20,7 +23,7 @@ from train.eval.conditions import condition_for
 from train.eval.trial import TrialResult
 
 CSV_FIELDS = ("controller", "condition", "command_hz", "position", "trials", "successes", "success_rate",
-              "mean_task_time_s", "mean_handover_distance_cm", "mean_arrival_lead_s")
+              "mean_task_time_s", "mean_handover_distance_cm", "mean_arrival_lead_s", "reached")
 
 
 @dataclass(frozen=True)
@@ -34,6 +37,10 @@ class Cell:
     @property
     def successes(self) -> int:
         return sum(r.success for r in self.results)
+
+    @property
+    def reached(self) -> int:
+        return sum(r.first_success_s is not None for r in self.results)
 
     @property
     def rate(self) -> float:
@@ -81,7 +88,7 @@ def to_csv(results: Sequence[TrialResult]) -> str:
         controller, condition, hz = cell.column
         writer.writerow([controller, condition, f"{hz:g}", cell.row, len(cell.results), cell.successes,
                          f"{cell.rate:.3f}", _fmt(cell.task_time_s, 2), _fmt(cell.distance_cm, 1),
-                         _fmt(cell.arrival_lead_s, 2)])
+                         _fmt(cell.arrival_lead_s, 2), cell.reached])
     return out.getvalue()
 
 
@@ -98,6 +105,9 @@ def to_markdown(results: Sequence[TrialResult], title: str = "Success rate [%]")
         lines.append(f"| {row} | " + " | ".join(_success(by_key.get((col, row))) for col in columns) + " |")
     lines.append("| Ave. | " + " | ".join(_average(by_key, col, rows) for col in columns) + " |")
     sections = [("Mean task time of the successful trials [s]", lambda c: _fmt(c.task_time_s, 1))]
+    if any(c.reached > c.successes for c in all_cells):
+        sections.append(("Trials that met the criterion at some check, kept or lost by the end (k/n)",
+                         lambda c: f"{c.reached}/{len(c.results)}"))
     if handover:
         sections += [("Mean hand-to-palm distance at the handover [cm]", lambda c: _fmt(c.distance_cm, 1)),
                      ("Mean arrival lead of the hand before (−) or after (+) the palm stops [s]",
