@@ -87,6 +87,40 @@ def test_first_success_is_kept_when_the_criterion_is_lost_before_the_end(handove
     assert run_trial(handover, HoldStill(), TrialSpec("handover", "1", seed=0, command_hz=50)).first_success_s is None
 
 
+def test_hold_after_demo_stops_asking_the_controller_when_the_demonstration_would_have_ended(handover):
+    """At 50 Hz on a demonstration of D s the controller is asked for the first ceil(50 D) commands only; the
+    trial still runs its 15 % slack with the robot holding its last command."""
+    asked: list[float] = []
+    expert = ScriptedExpert()
+    act = expert.act
+    expert.act = lambda obs, t, new_frame: asked.append(t) or act(obs, t, new_frame)
+    spec = TrialSpec("handover", "1", seed=0, command_hz=50, hold_after_demo=True)
+    held = run_trial(handover, expert, spec)
+    demo_s = handover.expert().duration_s
+    steps = len(held.ee_path) - 1
+    assert len(asked) == int(np.ceil(demo_s * 50 - 1e-9)) < steps
+    assert held.success  # the expert's handover is done within its own duration
+    assert np.ptp(held.ee_path[-5:], axis=0).max() < 2e-3  # holding: the hand has come to rest
+    asked.clear()
+    run_trial(handover, expert, TrialSpec("handover", "1", seed=0, command_hz=50))
+    assert len(asked) == steps
+
+
+def test_dpl_eval_hold_after_demo_names_its_column(tmp_path):
+    done = _dpl("eval", "--baseline", "expert", "--task", "handover", "--positions", "1", "--trials", "1",
+                "--hold-after-demo", "--out", str(tmp_path / "eval"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "| Pos. | expert+hold (neutral, 50 Hz) |" in done.stdout
+    rows = list(csv.DictReader((tmp_path / "eval" / "results.csv").read_text().splitlines()))
+    assert [(r["controller"], r["successes"]) for r in rows] == [("expert+hold", "1")]
+
+
+def test_a_recipes_name_is_its_controllers_without_building_it(handover_data):
+    for recipe in (ControllerRecipe(baseline="expert"), ControllerRecipe(baseline="replay-nearest", data=handover_data),
+                   ControllerRecipe(baseline="none", label="idle")):
+        assert recipe.name == recipe.build().name
+
+
 class FramePolicy:
     """A fake policy of horizon 3 that records the frames it saw; row h of call n ends in 0.1 + 0.01 n + 0.001 h."""
 

@@ -8,6 +8,7 @@ and camera rates (qdm 70 Hz / 35 fps, ssarnn 10 Hz, lstm 50 Hz), A–E (tasks
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -35,6 +36,9 @@ def eval_command(
     ensemble: Annotated[bool, typer.Option(help="ACT-style temporal ensembling instead of every-H inference")] = False,
     weights: Annotated[str, typer.Option(help="best (best.pt) | last (checkpoint.pt, e.g. of a run still "
                                               "training)")] = "best",
+    hold_after_demo: Annotated[bool, typer.Option(
+        "--hold-after-demo", help="stop asking the controller once the demonstration's duration has passed; "
+                                  "the robot holds its last command (column name +hold)")] = False,
     workers: Annotated[int, typer.Option(help="worker processes (spawned)")] = 1,
     seed: Annotated[int, typer.Option(help="trial i of each cell gets seed + i")] = 0,
     speed: Annotated[float | None, typer.Option(help="handover: the human's time scale 0.4..1.6")] = None,
@@ -67,8 +71,11 @@ def eval_command(
     if task not in TASK_POSITIONS:
         raise EvalError(f"unknown task {task!r}; tasks: {', '.join(TASK_POSITIONS)}")
     chosen = tuple(p.strip() for p in (positions or TASK_POSITIONS[task]).split(",") if p.strip())
+    if hold_after_demo:  # its own column name: a held run is not the same controller's table
+        recipe = dataclasses.replace(recipe, label=f"{recipe.name}+hold")
     options = EvalOptions(task=task, recipe=recipe, out=out, positions=chosen, conditions=names, trials=trials,
-                          command_hz=command_hz, camera_fps=camera_fps, workers=workers, seed=seed, speed=speed)
+                          command_hz=command_hz, camera_fps=camera_fps, workers=workers, seed=seed, speed=speed,
+                          hold_after_demo=hold_after_demo)
     results = _with_progress(options, evaluate)
     from train.eval.table import to_markdown
 

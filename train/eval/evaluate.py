@@ -43,6 +43,7 @@ class EvalOptions:
     seed: int = 0
     speed: float | None = None
     pictures: bool = True
+    hold_after_demo: bool = False
 
 
 def trial_specs(options: EvalOptions) -> list[TrialSpec]:
@@ -62,8 +63,8 @@ def trial_specs(options: EvalOptions) -> list[TrialSpec]:
         condition = condition_for(options.task, name)
         positions = (condition.start,) if condition.start else options.positions
         for position in positions:
-            specs += [TrialSpec(options.task, position, name, options.seed + i, hz, fps, options.speed)
-                      for i in range(options.trials)]
+            specs += [TrialSpec(options.task, position, name, options.seed + i, hz, fps, options.speed,
+                                options.hold_after_demo) for i in range(options.trials)]
     return specs
 
 

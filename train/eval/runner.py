@@ -32,6 +32,11 @@ class ControllerRecipe:
     weights: str = "best"  # a run's best.pt, or "last": its checkpoint.pt (a run still training)
     label: str | None = None  # the controller's name in the tables (default: the baseline's or the model's)
 
+    @property
+    def name(self) -> str:
+        """The controller's name in the tables, without building it."""
+        return self.label or self.baseline or f"{self.model}{'+ensemble' if self.ensemble else ''}"
+
     def build(self) -> TrialController:
         if self.baseline is not None:
             from train.eval.baselines import make_baseline

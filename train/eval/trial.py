@@ -37,6 +37,9 @@ class TrialSpec:
 
     command_hz: commands per second. camera_fps: new frames per second (capped at command_hz).
     speed: the handover human's time scale (None: the scene's default).
+    hold_after_demo: from the end of the demonstration's duration (scaled) to the end of the trial the
+    controller is not asked and the robot holds its last command, as an operator stops a policy that has
+    played out the length it was trained on (the trial's 15 % slack is then only a check that nothing falls).
     """
 
     task: str
@@ -46,6 +49,7 @@ class TrialSpec:
     command_hz: float = 10.0
     camera_fps: float = 10.0
     speed: float | None = None
+    hold_after_demo: bool = False
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.command_hz) and self.command_hz > 0):
@@ -111,6 +115,7 @@ def run_trial(scene: Scene, controller: TrialController, spec: TrialSpec) -> Tri
     demo_s = scene.expert().duration_s
     scale = controller.time_scale(scene, spec.command_hz)
     steps = int(round(demo_s / scale * TRIAL_SLACK * spec.command_hz))
+    acting_s = demo_s / scale if spec.hold_after_demo else np.inf
     events = sorted(condition.events_for(position), key=lambda e: e.at_s)
     controller.start(scene, spec)
     period, frame_period = 1.0 / spec.command_hz, 1.0 / min(spec.camera_fps, spec.command_hz)
@@ -131,7 +136,7 @@ def run_trial(scene: Scene, controller: TrialController, spec: TrialSpec) -> Tri
                 for camera in scene.cameras:
                     obs[f"obs/images/{camera}"] = scene.render(camera)
         tick = time.perf_counter()
-        command = controller.act(obs, t, new_frame)
+        command = controller.act(obs, t, new_frame) if t < acting_s else None
         policy_s += time.perf_counter() - tick
         if command is not None:
             scene.command(command)
