@@ -120,3 +120,17 @@ def test_onset_table_puts_each_demonstrations_recorded_y_above_its_predictions(t
     assert lines[0] == "| poses of | frames of | step 0 | step 1 | step 2 |"
     assert lines[2] == "| A | (recorded) | " + " | ".join(f"{y:.3f}" for y in rows[0].recorded_y[:3]) + " |"
     assert len(lines) == 2 + 3 + 9  # header, one recorded row per demonstration, nine pairs
+
+
+def test_first_frame_points_draws_every_trained_and_untrained_first_frame(trained, tmp_path, monkeypatch):
+    from train.eval import pictures
+    from train.eval.image_use import first_frame_points
+
+    run, data = trained
+    out = first_frame_points(run, [data], tmp_path / "points.png")
+    assert out.stat().st_size > 5_000
+    drawn = []
+    monkeypatch.setattr(pictures, "points_strip", lambda shots, title, path: drawn.extend(shots) or path)
+    first_frame_points(run, [data, data], tmp_path / "again.png")
+    assert [caption for caption, _, _ in drawn] == [f"{p} ({k})" for p in "ACE" for k in ("trained", "untrained")]
+    assert all(points.shape == (5, 2) and points.min() >= 0 and points.max() <= 1 for _, _, points in drawn)

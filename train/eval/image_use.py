@@ -9,11 +9,15 @@ the first `steps` inputs, where every demonstration starts from the same pose an
 only the image tells where the cups are.
 
     python -m train.eval.image_use RUN --data DIR [--steps 15] [--weights best|last] [--onset 8]
+                                   [--picture FILE [--also DIR]]
 
 `--onset N` adds a second table: the y (m, the axis the stack's positions lie
 along) that the model predicts for t+T at each of the first N steps, beside the
 recorded one, for every pair. A model that ignores the camera predicts the same
 onset for every frames column; one that ignores the pose, for every poses row.
+`--picture FILE` draws the encoder's points on the first frame of every
+training episode, and of every episode of `--also` (untrained positions): do
+the points follow the cups from position to position?
 """
 
 from __future__ import annotations
@@ -97,16 +101,45 @@ def image_use(run: Path, data: Path, steps: int = 15, weights: str = "best") -> 
     return rows
 
 
+def first_frame_points(run: Path, datasets: list[Path], out: Path, weights: str = "best") -> Path:
+    """The encoder's points on the first frame of every episode of `datasets` (the first: its training split)."""
+    from train.eval.pictures import points_strip
+
+    network = load_policy(run, weights).network
+    if not isinstance(network, QDMRNN):
+        raise TrainError(f"{run}: image_use measures qdm runs only")
+    shots = []
+    for number, root in enumerate(datasets):
+        dataset = open_dataset(root)
+        for entry in dataset.episodes:
+            if number == 0 and entry.get("split", "train") != "train":
+                continue
+            with dataset.open_episode(entry) as episode:
+                frame = np.asarray(episode.frames(network.config.camera)[0])
+            image = torch.from_numpy(np.ascontiguousarray(frame[None])).permute(0, 3, 1, 2).float() / 255.0
+            with torch.no_grad():
+                points = network.encoder(image).reshape(-1, 2).numpy()
+            trained = "trained" if number == 0 else "untrained"
+            shots.append((f"{entry.get('position', entry['file'])} ({trained})", frame, points))
+    shots.sort(key=lambda shot: shot[0])
+    return points_strip(shots, f"encoder points on the first frame, {run.name}", out)
+
+
 def main(run: Annotated[Path, typer.Argument(help="a qdm run directory")],
          data: Annotated[Path, typer.Option("--data", help="the dataset it was trained on")],
          steps: Annotated[int, typer.Option("--steps", help="teacher-forced inputs from the start")] = 15,
          weights: Annotated[str, typer.Option("--weights", help="best (best.pt) | last (checkpoint.pt)")] = "best",
          onset: Annotated[int, typer.Option("--onset", help="also print the predicted y of the first N steps "
                                                            "(at most --steps)")] = 0,
+         picture: Annotated[Path | None, typer.Option("--picture", help="PNG: points on every first frame")] = None,
+         also: Annotated[list[Path] | None, typer.Option("--also", help="with --picture: datasets of "
+                                                                          "untrained positions")] = None,
          ) -> None:
     """Print the pose error and the points' movement with own and swapped frames."""
     try:
         rows = image_use(run, data, steps, weights)
+        if picture is not None:
+            first_frame_points(run, [data, *(also or [])], picture, weights)
     except DplError as error:  # a bad run or dataset: one line, no traceback
         typer.echo(f"error: {error}", err=True)
         raise typer.Exit(2) from None

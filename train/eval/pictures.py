@@ -89,16 +89,22 @@ def attention_frames(results: Sequence[TrialResult], path: Path) -> Path | None:
     trial = next((r for r in results if r.extras.get("snapshots")), None)
     if trial is None:
         return None
-    shots = trial.extras["snapshots"]
+    shots = [(f"inference {inference}", frame, points) for inference, frame, points in trial.extras["snapshots"]]
+    title = f"attention points, {trial.controller} at {row_of(trial)} ({trial.spec.condition})"
+    return points_strip(shots, title, path)
+
+
+def points_strip(shots: Sequence[tuple[str, np.ndarray, np.ndarray]], title: str, path: Path) -> Path:
+    """A row of (caption, frame (H, W, 3), points (K, 2) in [0, 1]); point k has the same colour in every frame."""
     fig, axes = plt.subplots(1, len(shots), figsize=(2.6 * len(shots), 2.4), squeeze=False)
-    for (inference, frame, points), ax in zip(shots, axes[0], strict=True):
+    for (caption, frame, points), ax in zip(shots, axes[0], strict=True):
         height, width = frame.shape[:2]
         ax.imshow(frame)
         ax.scatter(points[:, 0] * (width - 1), points[:, 1] * (height - 1), s=30, c=np.arange(len(points)),
                    cmap="autumn", edgecolors="white", linewidths=0.6)
-        ax.set_title(f"inference {inference}", fontsize=8)
+        ax.set_title(caption, fontsize=8)
         ax.axis("off")
-    fig.suptitle(f"attention points, {trial.controller} at {row_of(trial)} ({trial.spec.condition})", fontsize=9)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
