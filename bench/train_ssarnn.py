@@ -59,8 +59,10 @@ KEEP_FREED_MEMORY = {"MALLOC_MMAP_THRESHOLD_": str(2**40), "MALLOC_TRIM_THRESHOL
 def matmul_flops(threads: int, size: int = 1024, seconds: float = 2.0, dtype: str = "fp32") -> float:
     import torch
 
+    from train.trainer import PRECISIONS
+
     torch.set_num_threads(threads)
-    a, b = (torch.rand(size, size, dtype={"fp32": torch.float32, "bf16": torch.bfloat16}[dtype]) for _ in range(2))
+    a, b = (torch.rand(size, size, dtype=PRECISIONS[dtype] or torch.float32) for _ in range(2))
     torch.mm(a, b)
     count, began = 0, time.perf_counter()
     while time.perf_counter() - began < seconds:
@@ -88,11 +90,12 @@ def _training_step(frame_by_frame: bool, frames: int, precision: str = "fp32"):
     from torch.autograd.profiler import record_function
 
     from train.models.ssarnn import ssarnn_losses
+    from train.trainer import autocast
 
     network, optimizer, images, joints, mask = _problem(frames)
 
     def step() -> None:  # the labels are for --profile and cost nothing without a profiler
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):  # as the trainer does
+        with autocast(torch.device("cpu"), precision):  # the trainer's
             outputs = network(images, joints, frame_by_frame=frame_by_frame)
             with record_function("losses"):
                 loss = ssarnn_losses(network, outputs, images, joints, mask)["loss"].sum()

@@ -107,7 +107,7 @@ def check_precision(name: str) -> None:
         raise TrainError(f"unknown precision {name!r}; precisions: {', '.join(PRECISIONS)}")
 
 
-def _autocast(device: torch.device, precision: str) -> torch.autocast:
+def autocast(device: torch.device, precision: str) -> torch.autocast:
     """The forward pass's arithmetic: autocast to bfloat16 for "bf16", a no-op for "fp32"."""
     dtype = PRECISIONS[precision]
     return torch.autocast(device.type, dtype=dtype or torch.bfloat16, enabled=dtype is not None)
@@ -142,7 +142,7 @@ def evaluate(spec: ModelSpec, network: nn.Module, samples: list[Sample], config:
     sums: dict[str, float] = {}
     for start in range(0, len(samples), batch_size):
         batch = _to(spec.collate(samples[start:start + batch_size], config), device)
-        with _autocast(device, precision):
+        with autocast(device, precision):
             losses = spec.losses(network, batch, config, None)
         for key, value in losses.items():
             sums[key] = sums.get(key, 0.0) + float(value.sum())
@@ -194,7 +194,7 @@ def _train_epoch(spec: ModelSpec, model: nn.Module, optimizer: torch.optim.Optim
     for chunk in _batches(len(samples), options.batch_size, generator, world):
         noise_seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator))
         batch = _to(spec.collate([samples[int(i)] for i in chunk[rank::world]], config), device)
-        with _autocast(device, options.precision):
+        with autocast(device, options.precision):
             losses = spec.losses(model, batch, config, noise_seed)
         optimizer.zero_grad(set_to_none=True)
         (losses["loss"].sum() * (world / len(chunk))).backward()  # DDP averages over ranks: undo it
