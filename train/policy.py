@@ -19,6 +19,8 @@ from train.models import model_spec
 from train.models.spec import Policy
 from train.run_dir import BEST, CHECKPOINT, load_checkpoint, load_network_state, read_run
 
+WEIGHTS = {"best": BEST, "last": CHECKPOINT}  # load_policy's weights= names and the files they read
+
 
 def load_policy(run: str | os.PathLike[str], weights: str = "best") -> Policy:
     """The policy of `run` with its best weights (`weights="last"`: checkpoint.pt), on the CPU, in eval mode."""
@@ -29,8 +31,8 @@ def load_policy(run: str | os.PathLike[str], weights: str = "best") -> Policy:
         config = spec.config(**stored["config"])
     except TypeError as exc:
         raise RunError(f"{run / 'config.json'}: does not fit the {spec.name} config ({exc})") from exc
-    path = run / {"best": BEST, "last": CHECKPOINT}.get(weights, "")
-    if weights not in ("best", "last"):
+    path = run / WEIGHTS.get(weights, "")
+    if weights not in WEIGHTS:
         raise RunError(f"weights must be 'best' or 'last', got {weights!r}")
     network = spec.build(config, stored["normalization"])
     if network.state_dict():

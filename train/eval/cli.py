@@ -109,9 +109,10 @@ def _run_recipe(run: Path, ensemble: bool, command_hz: float | None, camera_fps:
                 weights: str = "best") -> tuple[object, str, float | None, float | None]:
     from train.eval.policy_controller import DEFAULT_CAMERA_FPS, DEFAULT_COMMAND_HZ, MODEL_TASK
     from train.eval.runner import ControllerRecipe
+    from train.policy import WEIGHTS
     from train.run_dir import read_run
 
-    if weights not in ("best", "last"):
+    if weights not in WEIGHTS:  # before anything is written (load_policy checks again in each worker)
         raise EvalError(f"--weights must be best or last, got {weights!r}")
     model = str(read_run(run)["model"])
     if model not in MODEL_TASK:
