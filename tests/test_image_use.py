@@ -95,6 +95,8 @@ def test_dpl_eval_weights_last_drives_with_the_checkpoint_and_refuses_other_name
         policy = ControllerRecipe(run=blind_last, model="qdm", weights=weights).build().policy
         point_inputs = policy.network.rnn.modalities[0].weight_ih[:, :2 * policy.network.config.points]
         assert bool(torch.all(point_inputs == 0)) == zero
+    ensembled = ControllerRecipe(run=blind_last, model="qdm", ensemble=True)
+    assert ensembled.name == ensembled.build().name == "qdm+ensemble"
     done = subprocess.run([sys.executable, "-m", "dpl_data.cli", "eval", str(blind_last), "--weights", "newest",
                            "--out", str(tmp_path / "eval")], capture_output=True, text=True)
     assert done.returncode == 2 and done.stderr.strip().splitlines() == [

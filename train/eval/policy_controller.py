@@ -33,6 +33,11 @@ SNAPSHOTS = 6  # frames kept per trial
 MODEL_TASK = {"qdm": "stack", "ssarnn": "towel", "lstm": "handover", "promp": "handover"}
 
 
+def controller_name(model: str, ensemble: bool) -> str:
+    """A trained run's name in the tables."""
+    return f"{model}{'+ensemble' if ensemble else ''}"
+
+
 class PolicyController:
     """Drives a trial with a policy (`from_run`: `load_policy(run)`); keeps the lower LSTMs' hidden state
     after every inference (`hidden_states`, for the PCA picture)."""
@@ -40,7 +45,7 @@ class PolicyController:
     def __init__(self, policy: Policy, model: str, ensemble: bool = False) -> None:
         self.policy, self.model, self.ensemble = policy, model, ensemble
         self.task = MODEL_TASK[model]
-        self.name = f"{model}{'+ensemble' if ensemble else ''}"
+        self.name = controller_name(model, ensemble)
         self.needs_images = model in IMAGE_MODELS
         self.threshold = GRIPPER_CLOSED_ABOVE[self.task]
         self.hidden_states: list[np.ndarray] = []

@@ -35,7 +35,11 @@ class ControllerRecipe:
     @property
     def name(self) -> str:
         """The controller's name in the tables, without building it."""
-        return self.label or self.baseline or f"{self.model}{'+ensemble' if self.ensemble else ''}"
+        if self.label or self.baseline:
+            return self.label or self.baseline
+        from train.eval.policy_controller import controller_name
+
+        return controller_name(str(self.model), self.ensemble)
 
     def build(self) -> TrialController:
         if self.baseline is not None:
