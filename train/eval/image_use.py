@@ -52,12 +52,23 @@ class ImageUse:
     recorded_y: tuple[float, ...] = ()
 
 
+def _qdm_network(run: Path, weights: str) -> QDMRNN:
+    network = getattr(load_policy(run, weights), "network", None)
+    if not isinstance(network, QDMRNN):
+        raise TrainError(f"{run}: image_use measures qdm runs only")
+    return network
+
+
+def _images(frames: np.ndarray) -> torch.Tensor:
+    """uint8 frames (N, H, W, 3) -> (N, 3, H, W) in [0, 1], as the encoder takes them."""
+    return torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float() / 255.0
+
+
 def _rollout(network: QDMRNN, frames: np.ndarray, poses: np.ndarray,
              steps: int) -> tuple[float, np.ndarray, tuple[float, ...]]:
     """Teacher-forced steps: (mean pose error, points (steps, K, 2), predicted y of t+T at each step [m])."""
     horizon, low, span = network.config.horizon, network.pose_low, network.pose_high - network.pose_low
-    images = torch.from_numpy(np.ascontiguousarray(frames[: steps * horizon: horizon])).permute(0, 3, 1, 2)
-    images = images.float() / 255.0
+    images = _images(frames[: steps * horizon: horizon])
     state, errors, predicted_y = network.initial_state(1), [], []
     for s in range(steps):
         pose = (torch.from_numpy(poses[s * horizon]) - low) / span
@@ -73,10 +84,7 @@ def _rollout(network: QDMRNN, frames: np.ndarray, poses: np.ndarray,
 def image_use(run: Path, data: Path, steps: int = 15, weights: str = "best") -> list[ImageUse]:
     """Every (poses, frames) pair of `data`'s training episodes, own frames first for each; `weights`
     "last" measures checkpoint.pt instead of best.pt."""
-    policy = load_policy(run, weights)
-    network = getattr(policy, "network", None)
-    if not isinstance(network, QDMRNN):
-        raise TrainError(f"{run}: image_use measures qdm runs only")
+    network = _qdm_network(run, weights)
     camera = network.config.camera
     dataset = open_dataset(data)
     episodes = {}
@@ -105,9 +113,7 @@ def first_frame_points(run: Path, datasets: list[Path], out: Path, weights: str 
     """The encoder's points on the first frame of every episode of `datasets` (the first: its training split)."""
     from train.eval.pictures import points_strip
 
-    network = load_policy(run, weights).network
-    if not isinstance(network, QDMRNN):
-        raise TrainError(f"{run}: image_use measures qdm runs only")
+    network = _qdm_network(run, weights)
     shots = []
     for number, root in enumerate(datasets):
         dataset = open_dataset(root)
@@ -116,9 +122,8 @@ def first_frame_points(run: Path, datasets: list[Path], out: Path, weights: str 
                 continue
             with dataset.open_episode(entry) as episode:
                 frame = np.asarray(episode.frames(network.config.camera)[0])
-            image = torch.from_numpy(np.ascontiguousarray(frame[None])).permute(0, 3, 1, 2).float() / 255.0
             with torch.no_grad():
-                points = network.encoder(image).reshape(-1, 2).numpy()
+                points = network.encoder(_images(frame[None])).reshape(-1, 2).numpy()
             trained = "trained" if number == 0 else "untrained"
             shots.append((f"{entry.get('position', entry['file'])} ({trained})", frame, points))
     shots.sort(key=lambda shot: shot[0])
