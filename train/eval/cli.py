@@ -8,7 +8,6 @@ and camera rates (qdm 70 Hz / 35 fps, ssarnn 10 Hz, lstm 50 Hz), A–E (tasks
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -71,8 +70,6 @@ def eval_command(
     if task not in TASK_POSITIONS:
         raise EvalError(f"unknown task {task!r}; tasks: {', '.join(TASK_POSITIONS)}")
     chosen = tuple(p.strip() for p in (positions or TASK_POSITIONS[task]).split(",") if p.strip())
-    if hold_after_demo:  # its own column name: a held run is not the same controller's table
-        recipe = dataclasses.replace(recipe, label=f"{recipe.name}+hold")
     options = EvalOptions(task=task, recipe=recipe, out=out, positions=chosen, conditions=names, trials=trials,
                           command_hz=command_hz, camera_fps=camera_fps, workers=workers, seed=seed, speed=speed,
                           hold_after_demo=hold_after_demo)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from train.eval.conditions import condition_for
@@ -73,7 +73,10 @@ def evaluate(options: EvalOptions, on_done: Callable[[TrialResult], None] | None
     specs = trial_specs(options)
     if options.out.exists() and not options.out.is_dir():
         raise EvalError(f"{options.out}: exists and is not a directory")
-    results = run_trials(options.recipe, specs, options.workers, on_done)
+    recipe = options.recipe
+    if options.hold_after_demo:  # its own column: a held controller is not the same controller
+        recipe = replace(recipe, label=f"{recipe.name}+hold")
+    results = run_trials(recipe, specs, options.workers, on_done)
     options.out.mkdir(parents=True, exist_ok=True)
     _write(options.out / "results.csv", to_csv(results))
     _write(options.out / "results.md", to_markdown(results))
