@@ -72,11 +72,33 @@ def test_the_opt_in_reconstruction_decodes_half_size_grey_frames_and_its_loss_fa
     spec = model_spec("qdm")
     network = spec.build(QDMConfig(image_weight=1.0), {"pose": {"low": [0, 0, 0], "high": [1, 1, 1]},
                                                        "image_hw": [40, 65]})
-    assert network.image_decoder.out_features == 20 * 32
+    assert network.image_decoder(torch.rand(2, 7, 10)).shape == (2, 7, 20 * 32)  # heatmap, the default
+    linear = spec.build(QDMConfig(image_weight=1.0, image_decoder="linear"), {"pose": {"low": [0, 0, 0],
+                        "high": [1, 1, 1]}, "image_hw": [40, 65]})
+    assert linear.image_decoder.out_features == 20 * 32
     frames = torch.zeros(1, 1, 3, 40, 64)  # 2x2 pixels per grey pixel
     frames[..., :, :2] = 1.0  # the two left columns white: one left half-size column at 1, the rest 0
     target = reconstruction_target(frames, (20, 32)).reshape(20, 32)
     assert torch.allclose(target[:, 0], torch.ones(20)) and float(target[:, 2:].abs().max()) == 0.0
+
+
+def test_the_heatmap_decoder_draws_the_same_thing_wherever_the_point_is():
+    """Why it is the default: moving a point by whole pixels moves what it draws by as many, away from the
+    borders, so the cheapest way to draw cups that stand elsewhere is a point that moves with them."""
+    from train.models.qdm import HeatmapDecoder
+
+    torch.manual_seed(0)
+    decoder = HeatmapDecoder(points=1, size=(20, 32), sigma=0.05)
+    with torch.no_grad():
+        decoder.background.uniform_()  # a background must not move with the point
+        point = torch.tensor([[0.3, 0.4]])  # pixel (9.3, 7.6) of 32 x 20
+        moved = point + torch.tensor([[5 / 31, 3 / 19]])  # 5 pixels right, 3 down
+        drawn = (decoder(point) - decoder.background).reshape(20, 32)
+        drawn_moved = (decoder(moved) - decoder.background).reshape(20, 32)
+    inner = drawn[3:12, 4:20]  # the point's neighbourhood, 3 pixels (the convolutions' reach) off the borders
+    assert float(inner.abs().max()) > 1e-3
+    assert torch.allclose(drawn_moved[6:15, 9:25], inner, atol=1e-5)
+    assert not torch.allclose(drawn_moved[3:12, 4:20], inner, atol=1e-3)
 
 
 def test_input_ratio_feeds_the_models_own_predictions_in_place_of_the_true_poses(stack_data, tmp_path):

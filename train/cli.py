@@ -121,6 +121,9 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
                                                    help="input image noise std, 0..255 pixel units")] = 0.0,
         image_weight: Annotated[float, typer.Option(
             "--image-weight", help="ours, not the paper's: weight of a points-to-image reconstruction")] = 0.0,
+        image_decoder: Annotated[str, typer.Option(
+            "--image-decoder", help="how the reconstruction draws the points: heatmap (convolutions) or "
+                                    "linear (one layer)")] = "heatmap",
         input_ratio: Annotated[float, typer.Option(
             "--input-ratio", help="ours, 1 in the paper: share of the true pose in each training input, "
                                   "the rest the model's own prediction")] = 1.0) -> None:
@@ -128,7 +131,7 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
     run_training("qdm", {"hierarchy": hierarchy, "softmax": softmax, "horizon": horizon, "bins": bins,
                          "sigma_bins": sigma_bins, "points": points, "temperature": temperature, "camera": camera,
                          "pose_noise": pose_noise, "image_noise": image_noise, "image_weight": image_weight,
-                         "input_ratio": input_ratio},
+                         "image_decoder": image_decoder, "input_ratio": input_ratio},
                  data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads,
                  precision)
 

@@ -8,10 +8,16 @@ steps through the sequence. Loss (paper 000, eq. 1): 0.1 * MSE(points decoded at
 t+T, points encoded at t+T) + 1.0 * cross-entropy(poses t+1..t+T).
 
 Opt-in and not the paper's: `image_weight > 0` adds a spatial autoencoder's
-reconstruction (Finn et al. 2016, "Deep spatial autoencoders"): one linear layer
-maps each frame's points to the frame, grey and at half size, so that the points
-must say where things are. Without it the encoder here settles on points that do
-not move with the cups (docs/results/qdm/REPORT.md).
+reconstruction (Finn et al. 2016, "Deep spatial autoencoders"): each frame's
+points are decoded to the frame, grey and at half size, so that the points must
+say where things are. Without it the encoder here settles on points that do not
+move with the cups (docs/results/qdm/REPORT.md). `image_decoder="heatmap"` (the
+default) draws a Gaussian heatmap at each point and convolves it into the frame,
+with a learned background: convolutions draw the same cup wherever its point
+is, so a point on the cups is the cheapest way to draw them, and it lands
+between A and C at B, which was never trained. `"linear"` (Finn et al.'s one
+linear layer) can tell three trained frames apart by points that sit anywhere,
+and its points did not follow the cups (docs/results/qdm/attempt-2).
 
 Opt-in and not the paper's: `input_ratio < 1` feeds each step's pose input as
 that share of the true pose plus the rest of the model's own last prediction
@@ -30,10 +36,11 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from train.layers import FlatLSTM, HierarchicalLSTM, SoftmaxTransform, SpatialSoftmax
+from train.layers import FlatLSTM, HierarchicalLSTM, InverseSpatialSoftmax, SoftmaxTransform, SpatialSoftmax
 from train.layers.softmax_transform import DEFAULT_SIGMA_BINS
 
 POSE_DIMS = 3  # paper 000: hand y, z in the arm's plane and the gripper
+IMAGE_DECODERS = ("heatmap", "linear")
 
 
 @dataclass
@@ -56,6 +63,8 @@ class QDMConfig:
     image_noise: float = 0.0  # training noise on input images: std in 0..255 pixel values
     image_weight: float = 0.0  # ours, off in the paper: weight of the points-to-image reconstruction (MSE)
     input_ratio: float = 1.0  # ours, 1 in the paper: share of the true pose in each training input (eipl input_param)
+    image_decoder: str = "heatmap"  # ours: how the reconstruction draws the points, "heatmap" or "linear"
+    heatmap_sigma: float = 0.05  # ours: the heatmaps' std, in normalized image units (1.6 of 32 half-size px)
 
     def __post_init__(self) -> None:
         checks = {"points": self.points >= 1, "modality_hidden": self.modality_hidden >= 1,
@@ -63,7 +72,8 @@ class QDMConfig:
                   "sigma_bins": self.sigma_bins > 0, "horizon": self.horizon >= 1,
                   "temperature": self.temperature > 0, "pose_noise": self.pose_noise >= 0,
                   "image_noise": self.image_noise >= 0, "image_weight": self.image_weight >= 0,
-                  "input_ratio": 0 <= self.input_ratio <= 1}
+                  "input_ratio": 0 <= self.input_ratio <= 1,
+                  "image_decoder": self.image_decoder in IMAGE_DECODERS, "heatmap_sigma": self.heatmap_sigma > 0}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             from train.errors import TrainError
@@ -87,6 +97,26 @@ class PointEncoder(nn.Module):
         return self.softmax(self.convs(images))
 
 
+class HeatmapDecoder(nn.Module):
+    """(..., 2K) points (x, y) in [0, 1] -> (..., h*w) grey frames: heatmaps, three 3x3 convolutions, background."""
+
+    def __init__(self, points: int, size: tuple[int, int], sigma: float) -> None:
+        super().__init__()
+        self.points = points
+        self.heatmap = InverseSpatialSoftmax(*size, sigma)
+        self.convs = nn.Sequential(
+            nn.Conv2d(points, 16, 3, padding=1), nn.LeakyReLU(),
+            nn.Conv2d(16, 16, 3, padding=1), nn.LeakyReLU(),
+            nn.Conv2d(16, 1, 3, padding=1),
+        )
+        self.background = nn.Parameter(torch.zeros(size[0] * size[1]))  # what never moves costs no point
+
+    def forward(self, points: torch.Tensor) -> torch.Tensor:
+        lead = points.shape[:-1]
+        heat = self.heatmap(points.reshape(-1, self.points, 2))
+        return (self.convs(heat).flatten(1) + self.background).reshape(*lead, -1)
+
+
 class QDMRNN(nn.Module):
     """The network. `forward` runs a whole teacher-forced sequence; `step` one inference step."""
 
@@ -95,12 +125,15 @@ class QDMRNN(nn.Module):
         self.config = config
         k2 = 2 * config.points
         self.encoder = PointEncoder(config.points, config.temperature)
-        self.image_decoder: nn.Linear | None = None
+        self.image_decoder: nn.Module | None = None
         if config.image_weight > 0:
             if image_hw is None:
                 raise ValueError("qdm: image_weight > 0 needs the frames' image_hw")
             self.recon_hw = reconstruction_size(image_hw)
-            self.image_decoder = nn.Linear(k2, self.recon_hw[0] * self.recon_hw[1])
+            if config.image_decoder == "heatmap":
+                self.image_decoder = HeatmapDecoder(config.points, self.recon_hw, config.heatmap_sigma)
+            else:
+                self.image_decoder = nn.Linear(k2, self.recon_hw[0] * self.recon_hw[1])
         if config.hierarchy:
             self.rnn: nn.Module = HierarchicalLSTM([k2, POSE_DIMS], [config.modality_hidden] * 2, config.union_hidden)
             pt_hidden = pose_hidden = config.modality_hidden
