@@ -136,3 +136,14 @@ def test_first_frame_points_draws_every_trained_and_untrained_first_frame(traine
     first_frame_points(run, [data, data], tmp_path / "again.png")
     assert [caption for caption, _, _ in drawn] == [f"{p} ({k})" for p in "ACE" for k in ("trained", "untrained")]
     assert all(points.shape == (5, 2) and points.min() >= 0 and points.max() <= 1 for _, _, points in drawn)
+
+
+def test_also_adds_each_untrained_episode_with_its_own_frames_only(trained):
+    run, data = trained
+    rows = image_use(run, data, steps=4)
+    with_also = image_use(run, data, steps=4, also=(data,))  # the same episodes, as if untrained
+    assert with_also[:len(rows)] == rows
+    extra = with_also[len(rows):]
+    assert [(r.poses_of, r.frames_of) for r in extra] == [("A", "A"), ("C", "C"), ("E", "E")]
+    own = {r.poses_of: r for r in rows if r.poses_of == r.frames_of}
+    assert all(r == own[r.poses_of] for r in extra)  # the same rollout as the trained pair's own row

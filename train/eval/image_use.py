@@ -9,15 +9,17 @@ the first `steps` inputs, where every demonstration starts from the same pose an
 only the image tells where the cups are.
 
     python -m train.eval.image_use RUN --data DIR [--steps 15] [--weights best|last] [--onset 8]
-                                   [--picture FILE [--also DIR]]
+                                   [--also DIR] [--picture FILE]
 
 `--onset N` adds a second table: the y (m, the axis the stack's positions lie
 along) that the model predicts for t+T at each of the first N steps, beside the
 recorded one, for every pair. A model that ignores the camera predicts the same
 onset for every frames column; one that ignores the pose, for every poses row.
-`--picture FILE` draws the encoder's points on the first frame of every
-training episode, and of every episode of `--also` (untrained positions): do
-the points follow the cups from position to position?
+`--also DIR` adds each episode of DIR (untrained positions, such as B and D)
+with its own poses and frames: does the model follow B's recorded onset, or
+snap onto a trained one? `--picture FILE` draws the encoder's points on the
+first frame of every training episode and of every `--also` episode: do the
+points follow the cups from position to position?
 """
 
 from __future__ import annotations
@@ -81,30 +83,41 @@ def _rollout(network: QDMRNN, frames: np.ndarray, poses: np.ndarray,
     return float(np.mean(errors)), points, tuple(predicted_y)
 
 
-def image_use(run: Path, data: Path, steps: int = 15, weights: str = "best") -> list[ImageUse]:
-    """Every (poses, frames) pair of `data`'s training episodes, own frames first for each; `weights`
-    "last" measures checkpoint.pt instead of best.pt."""
-    network = _qdm_network(run, weights)
-    camera = network.config.camera
+def _episodes(data: Path, camera: str, split: str | None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """name (the position) -> (frames, poses) of `data`'s episodes of `split` (None: all)."""
     dataset = open_dataset(data)
     episodes = {}
     for entry in dataset.episodes:
-        if entry.get("split", "train") != "train":
+        if split is not None and entry.get("split", "train") != split:
             continue
         with dataset.open_episode(entry) as episode:
             poses = pose_of(episode["obs/ee_pos"][()], episode["obs/gripper"][()])
             episodes[str(entry.get("position", entry["file"]))] = (np.asarray(episode.frames(camera)[()]), poses)
-    shortest = min(len(poses) for _, poses in episodes.values())
-    steps = min(steps, (shortest - 1) // network.config.horizon)
+    return episodes
+
+
+def image_use(run: Path, data: Path, steps: int = 15, weights: str = "best",
+              also: tuple[Path, ...] = ()) -> list[ImageUse]:
+    """Every (poses, frames) pair of `data`'s training episodes, own frames first for each, then each episode
+    of the `also` datasets (untrained positions) with its own frames only; `weights` "last" measures
+    checkpoint.pt instead of best.pt."""
+    network = _qdm_network(run, weights)
+    horizon = network.config.horizon
+    episodes = _episodes(data, network.config.camera, "train")
+    untrained = [(name, episode) for root in also for name, episode in _episodes(root, network.config.camera,
+                                                                                  None).items()]
+    shortest = min(len(poses) for _, (_, poses) in [*episodes.items(), *untrained])
+    steps = min(steps, (shortest - 1) // horizon)
     if len(episodes) < 2 or steps < 1:
-        raise TrainError(f"{data}: image_use needs two training episodes of at least "
-                         f"{network.config.horizon + 1} frames")
+        raise TrainError(f"{data}: image_use needs two training episodes of at least {horizon + 1} frames")
     rows = []
-    for name, (own_frames, poses) in episodes.items():
+    for k, (name, (own_frames, poses)) in enumerate([*episodes.items(), *untrained]):
         _, own_points, _ = _rollout(network, own_frames, poses, steps)
-        recorded = tuple(float(poses[(s + 1) * network.config.horizon, 0]) for s in range(steps))
-        for other in [name, *(o for o in episodes if o != name)]:
-            error, points, predicted = _rollout(network, episodes[other][0], poses, steps)
+        recorded = tuple(float(poses[(s + 1) * horizon, 0]) for s in range(steps))
+        others = [o for o in episodes if o != name] if k < len(episodes) else []  # untrained: own frames only
+        for other in [name, *others]:
+            frames = own_frames if other == name else episodes[other][0]
+            error, points, predicted = _rollout(network, frames, poses, steps)
             rows.append(ImageUse(name, other, error, float(np.abs(points - own_points).mean()), predicted, recorded))
     return rows
 
@@ -137,12 +150,12 @@ def main(run: Annotated[Path, typer.Argument(help="a qdm run directory")],
          onset: Annotated[int, typer.Option("--onset", help="also print the predicted y of the first N steps "
                                                            "(at most --steps)")] = 0,
          picture: Annotated[Path | None, typer.Option("--picture", help="PNG: points on every first frame")] = None,
-         also: Annotated[list[Path] | None, typer.Option("--also", help="with --picture: datasets of "
-                                                                          "untrained positions")] = None,
+         also: Annotated[list[Path] | None, typer.Option("--also", help="datasets of untrained positions: "
+                                                           "their own rows, and their frames in --picture")] = None,
          ) -> None:
     """Print the pose error and the points' movement with own and swapped frames."""
     try:
-        rows = image_use(run, data, steps, weights)
+        rows = image_use(run, data, steps, weights, tuple(also or ()))
         if picture is not None:
             first_frame_points(run, [data, *(also or [])], picture, weights)
     except DplError as error:  # a bad run or dataset: one line, no traceback
