@@ -64,7 +64,7 @@ class QDMConfig:
     image_weight: float = 0.0  # ours, off in the paper: weight of the points-to-image reconstruction (MSE)
     input_ratio: float = 1.0  # ours, 1 in the paper: share of the true pose in each training input (eipl input_param)
     image_decoder: str = "heatmap"  # ours: how the reconstruction draws the points, "heatmap" or "linear"
-    heatmap_sigma: float = 0.05  # ours: the heatmaps' std, in normalized image units (1.6 of 32 half-size px)
+    heatmap_sigma: float = 0.05  # ours: the heatmaps' std, normalized: 1.6 px across, 1 px down at 32 x 20
 
     def __post_init__(self) -> None:
         checks = {"points": self.points >= 1, "modality_hidden": self.modality_hidden >= 1,
