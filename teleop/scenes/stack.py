@@ -4,8 +4,10 @@ A planar three-joint arm (revolute joints about X) moves its hand in the Y-Z
 plane at x = 0, as paper 000's robot, whose hand was commanded in the YZ plane;
 its wrist keeps the two-finger gripper pointing down, the fingers close along X
 on a cup's wall and hold it by friction. Three hollow cups (cup.py) stand nested
-mouth down on one of five start spots A-E, 10 cm apart along Y (paper 000,
-Fig. 2(C)). The task: take them one by one, place the first left, the second
+mouth down on one of five start spots A-E, 10 cm apart along Y. Paper 000
+(Sec. IV-C, Fig. 2(C)) spaced its training spots A, C and E 10 cm apart, with B
+and D halfway between: here they are twice as far apart
+(docs/results/qdm/attempt-3). The task: take them one by one, place the first left, the second
 right beside it, and the third on top, bridging the two.
 
 The pyramid is built left of (towards -Y from) the start spot, so the motion at
@@ -72,7 +74,7 @@ class StackScene(Scene):
 
     name = "stack"
     joint_names = ("shoulder", "elbow", "wrist")
-    positions = {"A": -0.2, "B": -0.1, "C": 0.0, "D": 0.1, "E": 0.2}  # paper 000: 10 cm apart
+    positions = {"A": -0.2, "B": -0.1, "C": 0.0, "D": 0.1, "E": 0.2}  # 2x paper 000's spacing (see above)
     training_positions = ("A", "C", "E")  # paper 000 trains on A, C, E and tests B, D
     default_rate_hz = 10.0  # paper 000: demonstrations at 10 Hz
     ee_site = "grip"
