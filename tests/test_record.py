@@ -151,9 +151,23 @@ def wait_for(predicate, timeout: float = 60.0) -> None:
         time.sleep(0.05)
 
 
-def partial_with_frames(episodes: Path) -> bool:
+def partial_with_frames(episodes: Path, frames: int = 10) -> bool:
+    """Whether the partial episode holds `frames` frames that repair can salvage, read as repair reads it
+    (SWMR, while the writer is still writing). Its file size is no proxy: a fresh file passes 20 kB before
+    its first flush, which made this test fail under load."""
+    from dpl_data.repair import _consistent_prefix, _open_partial
+
     partials = list(episodes.glob(".*.h5.partial"))
-    return bool(partials) and partials[0].stat().st_size > 20_000
+    if not partials:
+        return False
+    try:
+        file = _open_partial(partials[0])
+        if file is None:
+            return False
+        with file:
+            return _consistent_prefix(file)[0] >= frames
+    except OSError:  # caught mid-flush: ask again
+        return False
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
