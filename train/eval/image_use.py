@@ -112,12 +112,12 @@ def image_use(run: Path, data: Path, steps: int = 15, weights: str = "best",
         raise TrainError(f"{data}: image_use needs two training episodes of at least {horizon + 1} frames")
     rows = []
     for k, (name, (own_frames, poses)) in enumerate([*episodes.items(), *untrained]):
-        _, own_points, _ = _rollout(network, own_frames, poses, steps)
         recorded = tuple(float(poses[(s + 1) * horizon, 0]) for s in range(steps))
+        error, own_points, predicted = _rollout(network, own_frames, poses, steps)  # the own row, run once
+        rows.append(ImageUse(name, name, error, 0.0, predicted, recorded))
         others = [o for o in episodes if o != name] if k < len(episodes) else []  # untrained: own frames only
-        for other in [name, *others]:
-            frames = own_frames if other == name else episodes[other][0]
-            error, points, predicted = _rollout(network, frames, poses, steps)
+        for other in others:
+            error, points, predicted = _rollout(network, episodes[other][0], poses, steps)
             rows.append(ImageUse(name, other, error, float(np.abs(points - own_points).mean()), predicted, recorded))
     return rows
 
