@@ -13,20 +13,22 @@ import time
 from pathlib import Path
 from typing import Annotated
 
-import h5py
 import numpy as np
 import torch
 import typer
 from torch import nn
 
+from dpl_data.dataset import open_dataset
 from train.models.qdm import HeatmapDecoder, PointEncoder, reconstruction_size, reconstruction_target
 
 
 def _frames(root: Path) -> dict[str, np.ndarray]:
+    """position -> every third head-camera frame of each episode of `root`."""
+    dataset = open_dataset(root)
     out = {}
-    for path in sorted((root / "episodes").glob("*.h5")):
-        with h5py.File(path) as episode:
-            out[str(episode.attrs["position"])] = np.asarray(episode["obs/images/head"][::3])
+    for entry in dataset.episodes:
+        with dataset.open_episode(entry) as episode:
+            out[str(entry["position"])] = np.asarray(episode.frames("head")[::3])
     return out
 
 
