@@ -195,6 +195,48 @@ def test_input_noise_changes_the_inputs_reproducibly_per_seed_and_never_in_evalu
     assert torch.equal(clean, spec.losses(network, batch, QDMConfig(**SMALL), 7)["loss"])  # no noise asked: none
 
 
+def test_point_noise_reaches_what_the_lstm_reads_and_not_the_points_the_losses_compare(stack_data):
+    from dpl_data.dataset import Dataset
+    from train.models.qdm import QDMRNN
+
+    torch.manual_seed(0)
+    network = QDMRNN(QDMConfig(**SMALL)).eval()
+    images, poses = torch.rand(1, 6, 3, 40, 65), torch.rand(1, 5, 3)
+    noise = 0.1 * torch.randn(1, 5, 10)
+    with torch.no_grad():
+        clean, noisy = network(images, poses), network(images, poses, noise)
+    assert torch.equal(clean[0], noisy[0])  # the encoded points, the losses' targets: untouched
+    assert not torch.allclose(clean[1], noisy[1]) and not torch.allclose(clean[2], noisy[2])
+    spec, config = model_spec("qdm"), QDMConfig(**SMALL, point_noise=0.1)
+    samples = spec.load_samples(Dataset(stack_data), config, "train")
+    network = spec.build(config, spec.fit_normalization(samples, config))
+    batch = spec.collate(samples, config)
+    noisy = spec.losses(network, batch, config, 7)["loss"]
+    assert torch.equal(noisy, spec.losses(network, batch, config, 7)["loss"])  # the same per seed
+    assert not torch.equal(noisy, spec.losses(network, batch, config, None)["loss"])  # none in evaluation
+
+
+def test_the_mean_decode_lands_between_two_modes_where_the_mode_picks_one():
+    from train.models.qdm import QDMRNN
+
+    values = torch.tensor([[0.2, 0.5, 0.5], [0.6, 0.5, 0.5]])  # two poses that differ in y only
+    target = QDMRNN(QDMConfig(**SMALL)).transform.encode(values)  # (2, 3, N)
+    logits = torch.log(0.5 * target[0] + 0.5 * target[1] + 1e-12)  # half the mass at each
+    logits[0, 40] += 0.05  # the mode decides for the first (bin 40 of 200 is 0.2), barely
+    mode = QDMRNN(QDMConfig(**SMALL)).decode_poses(logits)
+    mean = QDMRNN(QDMConfig(**SMALL, decode="mean")).decode_poses(logits)
+    assert abs(float(mode[0]) - 0.2) < 0.01
+    assert abs(float(mean[0]) - 0.4) < 0.01
+    assert torch.allclose(mode[1:], mean[1:], atol=0.01) and abs(float(mean[1]) - 0.5) < 0.01
+
+
+def test_a_decode_that_is_neither_mode_nor_mean_is_refused():
+    from train.errors import TrainError
+
+    with pytest.raises(TrainError, match="decode=median"):
+        QDMConfig(decode="median")
+
+
 @pytest.mark.slow
 def test_the_qdm_encoder_can_learn_where_the_cups_are_when_asked_directly(tmp_path):
     """The full-size qdm runs ignore their camera (docs/results/qdm): not for want of capacity. With the

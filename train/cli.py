@@ -124,6 +124,10 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
         image_decoder: Annotated[str, typer.Option(
             "--image-decoder", help="how the reconstruction draws the points: heatmap (convolutions) or "
                                     "linear (one layer)")] = "heatmap",
+        point_noise: Annotated[float, typer.Option(
+            "--point-noise", help="ours: noise std on the attention points the LSTM reads, normalized [0, 1]")] = 0.0,
+        decode: Annotated[str, typer.Option(
+            "--decode", help="pose distribution to value: mode (the paper's peak) or mean")] = "mode",
         input_ratio: Annotated[float, typer.Option(
             "--input-ratio", help="ours, 1 in the paper: share of the true pose in each training input, "
                                   "the rest the model's own prediction")] = 1.0) -> None:
@@ -131,7 +135,8 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
     run_training("qdm", {"hierarchy": hierarchy, "softmax": softmax, "horizon": horizon, "bins": bins,
                          "sigma_bins": sigma_bins, "points": points, "temperature": temperature, "camera": camera,
                          "pose_noise": pose_noise, "image_noise": image_noise, "image_weight": image_weight,
-                         "image_decoder": image_decoder, "input_ratio": input_ratio},
+                         "image_decoder": image_decoder, "input_ratio": input_ratio,
+                         "point_noise": point_noise, "decode": decode},
                  data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads,
                  precision)
 

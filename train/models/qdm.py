@@ -41,6 +41,7 @@ from train.layers.softmax_transform import DEFAULT_SIGMA_BINS
 
 POSE_DIMS = 3  # paper 000: hand y, z in the arm's plane and the gripper
 IMAGE_DECODERS = ("heatmap", "linear")
+DECODES = ("mode", "mean")
 
 
 @dataclass
@@ -65,6 +66,8 @@ class QDMConfig:
     input_ratio: float = 1.0  # ours, 1 in the paper: share of the true pose in each training input (eipl input_param)
     image_decoder: str = "heatmap"  # ours: how the reconstruction draws the points, "heatmap" or "linear"
     heatmap_sigma: float = 0.05  # ours: the heatmaps' std, normalized: 1.6 px across, 1 px down at 32 x 20
+    point_noise: float = 0.0  # ours: std of one offset per episode on the points the LSTM reads, normalized [0, 1]
+    decode: str = "mode"  # how a pose distribution becomes a value: "mode" (the paper's peak) or "mean"
 
     def __post_init__(self) -> None:
         checks = {"points": self.points >= 1, "modality_hidden": self.modality_hidden >= 1,
@@ -73,7 +76,8 @@ class QDMConfig:
                   "temperature": self.temperature > 0, "pose_noise": self.pose_noise >= 0,
                   "image_noise": self.image_noise >= 0, "image_weight": self.image_weight >= 0,
                   "input_ratio": 0 <= self.input_ratio <= 1,
-                  "image_decoder": self.image_decoder in IMAGE_DECODERS, "heatmap_sigma": self.heatmap_sigma > 0}
+                  "image_decoder": self.image_decoder in IMAGE_DECODERS, "heatmap_sigma": self.heatmap_sigma > 0,
+                  "point_noise": self.point_noise >= 0, "decode": self.decode in DECODES}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             from train.errors import TrainError
@@ -160,14 +164,19 @@ class QDMRNN(nn.Module):
         per_value = (self.config.bins,) if self.config.softmax else ()
         return poses.view(*poses.shape[:-1], self.config.horizon, POSE_DIMS, *per_value)
 
-    def forward(self, images: torch.Tensor, poses: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    def forward(self, images: torch.Tensor, poses: torch.Tensor,
+                point_noise: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
         """images (B, S+1, 3, H, W) in [0, 1] (frames 0, T, .., S*T); poses (B, S, 3) normalized.
+
+        `point_noise` (B, S or 1, 2K), if given, is added to the points the LSTM reads, not to the returned
+        ones that the point and image losses compare against.
 
         Returns encoded points (B, S+1, 2K), decoded points (B, S, 2K) for frames T..S*T,
         and pose outputs (B, S, T, 3, N) logits (or (B, S, T, 3) values without softmax).
         """
         batch, frames = images.shape[:2]
         encoded = self.encoder(images.flatten(0, 1)).reshape(batch, frames, -1)  # one CNN call for all frames
+        seen = encoded[:, :-1] if point_noise is None else encoded[:, :-1] + point_noise
         state = self.initial_state(batch, images.device)
         hidden_pt, hidden_pose = [], []
         ratio, own_outputs = self.config.input_ratio, []  # with input_ratio < 1 the pose head runs in the loop
@@ -175,7 +184,7 @@ class QDMRNN(nn.Module):
             pose = poses[:, s]
             if own_outputs:
                 pose = ratio * pose + (1 - ratio) * self._mean_pose(own_outputs[-1][:, -1])
-            (h_pt, h_pose), state = self.rnn([encoded[:, s], pose], state)
+            (h_pt, h_pose), state = self.rnn([seen[:, s], pose], state)
             hidden_pt.append(h_pt)
             hidden_pose.append(h_pose)
             if ratio < 1:
@@ -185,6 +194,14 @@ class QDMRNN(nn.Module):
             return encoded, points, torch.stack(own_outputs, 1)
         # the pose head runs once over all steps: one (B*S, hidden) x (hidden, T*3*N) product, not S small ones
         return encoded, points, self._pose_outputs(torch.stack(hidden_pose, 1))
+
+    def decode_poses(self, logits: torch.Tensor) -> torch.Tensor:
+        """(..., 3, N) logits -> (..., 3) normalized values, by the config's decode: the peak's window
+        (the paper's) or the whole distribution's mean, which lands between two modes in proportion."""
+        distribution = torch.softmax(logits, dim=-1)
+        if self.config.decode == "mean":
+            return (distribution * self.transform.centres).sum(-1)
+        return self.transform.decode(distribution)
 
     def _mean_pose(self, outputs: torch.Tensor) -> torch.Tensor:
         """(B, 3, N) logits (or (B, 3) values) of one predicted pose -> (B, 3) normalized: the distributions'
@@ -203,7 +220,7 @@ class QDMRNN(nn.Module):
         outputs, state = self.rnn([encoded, pose], state)
         points, poses = self._decode(outputs)
         if self.config.softmax:
-            poses = self.transform.decode(torch.softmax(poses, dim=-1))
+            poses = self.decode_poses(poses)
         return poses, points.view(-1, self.config.points, 2), state
 
 
@@ -247,6 +264,6 @@ def qdm_losses(network: QDMRNN, outputs: tuple[torch.Tensor, ...], targets: torc
         losses["image"] = (image_error * mask).sum(1) / steps
         total = total + config.image_weight * losses["image"]
     with torch.no_grad():  # what the loss means for the robot: decoded pose error, normalized units
-        values = network.transform.decode(torch.softmax(pose_out, -1)) if config.softmax else pose_out
+        values = network.decode_poses(pose_out) if config.softmax else pose_out
         pose_error = (((values - targets).abs().mean((-1, -2))) * mask).sum(1) / steps
     return {"loss": total, "points": point_loss, "pose": pose_loss, **losses, "pose_error": pose_error}

@@ -109,7 +109,11 @@ def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int 
         images = (images + noise.to(images.device)).clamp(0, 1)
     if noise_seed is not None and config.pose_noise > 0:
         poses = poses + _noise(batch, noise_seed + 1, tuple(poses.shape[1:]), config.pose_noise).to(poses.device)
-    outputs = network(images, poses)  # through the DDP wrapper when there is one: it syncs the gradients
+    point_noise = None
+    if noise_seed is not None and config.point_noise > 0:
+        shape = (1, 2 * config.points)  # one offset per episode: the LSTM cannot average it away over steps
+        point_noise = _noise(batch, noise_seed + 2, shape, config.point_noise).to(poses.device)
+    outputs = network(images, poses, point_noise)  # through the DDP wrapper when there is one: it syncs the gradients
     return qdm_losses(module, outputs, targets, batch["mask"], clean)  # reconstruct the frames without noise
 
 
