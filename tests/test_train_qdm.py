@@ -216,6 +216,57 @@ def test_point_noise_reaches_what_the_lstm_reads_and_not_the_points_the_losses_c
     assert not torch.equal(noisy, spec.losses(network, batch, config, None)["loss"])  # none in evaluation
 
 
+def test_the_shift_moves_poses_and_targets_along_y_and_the_points_x_by_the_cameras_ratio(stack_data):
+    from dpl_data.dataset import Dataset
+    from train.models.qdm_spec import _shift, _shift_profile
+
+    spec, config = model_spec("qdm"), QDMConfig(**SMALL, shift_m=0.1)
+    samples = spec.load_samples(Dataset(stack_data), config, "train")
+    network = spec.build(config, spec.fit_normalization(samples, config))
+    batch = spec.collate(samples, config)
+    low, high = network.pose_low[0], network.pose_high[0]
+    dy = _shift(batch, 7 + 3, 0.1, low, high)
+    assert bool((dy.abs() <= 0.1).all()) and float(dy.abs().max()) > 0.001
+    for b, sample in enumerate(samples):  # every moved pose stays inside the bins' range
+        moved = sample["pose"][:, 0] + float(dy[b])
+        assert moved.min() >= float(low) - 1e-6 and moved.max() <= float(high) + 1e-6
+    seen = {}
+    original = network.forward
+
+    def spy(images, poses, point_noise=None):
+        seen["poses"], seen["noise"] = poses, point_noise
+        return original(images, poses, point_noise)
+
+    network.forward = spy
+    spec.losses(network, batch, config, 7)
+    span = float(high - low)
+    clean_y = (batch["poses"][..., 0] - low) / span
+    on_inputs, _ = _shift_profile(batch, config.horizon)
+    assert torch.allclose(seen["poses"][..., 0] - clean_y, (dy / span)[:, None] * on_inputs, atol=1e-5)
+    assert bool((on_inputs[:, 0] == 0).all())  # the start at home does not move
+    assert float(on_inputs.max()) > 0.5 and bool((on_inputs >= 0).all() and (on_inputs <= 1).all())
+    assert torch.equal(seen["noise"][..., 1::2], torch.zeros_like(seen["noise"][..., 1::2]))  # y of the points
+    assert torch.allclose(seen["noise"][:, 0, 0::2], (1.21 * dy)[:, None].expand(-1, config.points))
+    spec.losses(network, batch, config, None)
+    assert seen["noise"] is None  # nothing moves in evaluation
+
+
+def test_the_shift_leaves_home_where_it_is_and_ramps_over_the_legs_from_and_to_it():
+    from train.models.qdm_spec import _shift_profile
+
+    # one step per input (T = 1): out from home (y 0) to the cups (y 1) by t = 3, grasp at 5..6, released
+    # at 7, over the cups until t = 8, back home at t = 10, then padding
+    y = torch.tensor([0.0, 0.4, 0.8, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.0, 0.0, 0.0])
+    closure = torch.tensor([0, 0, 0, 0, 0, 0.45, 0.45, 0, 0, 0, 0, 0, 0])
+    sequence = torch.stack([y, torch.zeros_like(y), closure], -1)[None]  # (1, 13, 3)
+    mask = torch.tensor([[1.0] * 10 + [0.0] * 2])
+    batch = {"poses": sequence[:, :12], "targets": sequence[:, 1:, None], "mask": mask}
+    on_inputs, on_targets = _shift_profile(batch, horizon=1)
+    expected = torch.tensor([0, 1 / 3, 2 / 3, 1, 1, 1, 1, 1, 1, 0.5, 0.0, 0.0])  # times 0..11
+    assert torch.allclose(on_inputs[0], expected, atol=1e-6)
+    assert torch.allclose(on_targets[0, :, 0], torch.cat([expected[1:], torch.zeros(1)]), atol=1e-6)
+
+
 def test_the_mean_decode_lands_between_two_modes_where_the_mode_picks_one():
     from train.models.qdm import QDMRNN
 

@@ -128,6 +128,8 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
             "--point-noise", help="ours: noise std on the attention points the LSTM reads, normalized [0, 1]")] = 0.0,
         decode: Annotated[str, typer.Option(
             "--decode", help="pose distribution to value: mode (the paper's peak) or mean")] = "mode",
+        shift: Annotated[float, typer.Option(
+            "--shift", help="ours: move each training episode along Y by up to this [m], poses and points")] = 0.0,
         input_ratio: Annotated[float, typer.Option(
             "--input-ratio", help="ours, 1 in the paper: share of the true pose in each training input, "
                                   "the rest the model's own prediction")] = 1.0) -> None:
@@ -136,7 +138,7 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
                          "sigma_bins": sigma_bins, "points": points, "temperature": temperature, "camera": camera,
                          "pose_noise": pose_noise, "image_noise": image_noise, "image_weight": image_weight,
                          "image_decoder": image_decoder, "input_ratio": input_ratio,
-                         "point_noise": point_noise, "decode": decode},
+                         "point_noise": point_noise, "decode": decode, "shift_m": shift},
                  data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads,
                  precision)
 

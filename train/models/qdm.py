@@ -68,6 +68,8 @@ class QDMConfig:
     heatmap_sigma: float = 0.05  # ours: the heatmaps' std, normalized: 1.6 px across, 1 px down at 32 x 20
     point_noise: float = 0.0  # ours: std of one offset per episode on the points the LSTM reads, normalized [0, 1]
     decode: str = "mode"  # how a pose distribution becomes a value: "mode" (the paper's peak) or "mean"
+    shift_m: float = 0.0  # ours: per-episode shift of the motion along Y, uniform in +-shift_m [m] (see qdm_spec)
+    shift_point_x_per_m: float = 1.21  # the points' x per metre of Y: measured on the stack head camera (qdm_spec)
 
     def __post_init__(self) -> None:
         checks = {"points": self.points >= 1, "modality_hidden": self.modality_hidden >= 1,
@@ -77,7 +79,8 @@ class QDMConfig:
                   "image_noise": self.image_noise >= 0, "image_weight": self.image_weight >= 0,
                   "input_ratio": 0 <= self.input_ratio <= 1,
                   "image_decoder": self.image_decoder in IMAGE_DECODERS, "heatmap_sigma": self.heatmap_sigma > 0,
-                  "point_noise": self.point_noise >= 0, "decode": self.decode in DECODES}
+                  "point_noise": self.point_noise >= 0, "decode": self.decode in DECODES,
+                  "shift_m": self.shift_m >= 0}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             from train.errors import TrainError

@@ -5,6 +5,17 @@ One sample is one whole episode (full-sequence BPTT). Poses are paper 000's
 teleop/scenes/stack.py) and `obs/gripper`, normalized to [0, 1] with the
 training data's range widened by a margin, so that the softmax transformation's
 bins cover every pose the robot met.
+
+`shift_m` (ours, off by default) moves each training episode along Y, as if the
+whole scene had been moved: y of the input and target poses by one draw from
+U(-shift_m, shift_m) per episode, kept inside the normalization's range, and
+the x of the attention points the LSTM reads by `shift_point_x_per_m` times as
+much. Home stays where it is: the poses' shift ramps in up to the first grasp
+and out after the last release (`_shift_profile`). The stack's motion at every position is the same motion moved along Y
+(a trained motion moved 10 cm stacks at B and D: docs/results/qdm/attempt-4),
+and so is what the camera sees: the encoder's cup points of a trained qdm lie
+at x = 0.345, 0.466, 0.586, 0.707, 0.828 at A..E, 1.21 per metre. A model
+trained so has seen the cups between A and C with a motion between them.
 """
 
 from __future__ import annotations
@@ -98,6 +109,56 @@ def _noise(batch: Batch, seed: int, shape: tuple[int, ...], std: float) -> torch
     return torch.stack(draws) * std
 
 
+def _shift(batch: Batch, seed: int, shift_m: float, low: torch.Tensor, high: torch.Tensor) -> torch.Tensor:
+    """(B,) shifts along Y [m] per sample from (seed, sample index), each one keeping that episode's
+    poses inside [low, high], the bins' range (so a motion at the edge moves inward only)."""
+    draws = torch.stack([torch.rand((), generator=torch.Generator().manual_seed(seed * 100_003 + int(i)))
+                         for i in batch["index"]])
+    valid = batch["mask"] > 0
+    y = batch["targets"][..., 0]  # (B, S, T) [m]; the inputs are among them, except the first pose
+    y_min = torch.where(valid[..., None], y, torch.inf).amin((1, 2)).minimum(batch["poses"][:, 0, 0])
+    y_max = torch.where(valid[..., None], y, -torch.inf).amax((1, 2)).maximum(batch["poses"][:, 0, 0])
+    lowest = torch.clamp(low - y_min, max=0.0).clamp(min=-shift_m)
+    highest = torch.clamp(high - y_max, min=0.0).clamp(max=shift_m)
+    return lowest + draws.to(y.device) * (highest - lowest)
+
+
+ARRIVED_M = 0.005  # the hand is over a grasp within this along Y
+
+
+def _shift_profile(batch: Batch, horizon: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """How much of the shift each step gets: (B, S) for the inputs, (B, S, T) for the targets.
+
+    Home does not move with the cups, so neither do the legs from and to it: the shift ramps in
+    linearly until the hand is over the first grasp (the closure first above the stack's closed
+    threshold) and out from where it leaves the last one to the episode's last valid step.
+    """
+    from train.policy_rollout import STACK_GRIP_CLOSED_ABOVE
+
+    targets, mask = batch["targets"], batch["mask"]
+    batch_size, steps = mask.shape
+    sequence = torch.cat([batch["poses"][:, :1], targets.flatten(1, 2)], 1)  # (B, S*T+1, 3): times 0..S*T
+    times = torch.arange(steps * horizon + 1, dtype=torch.float32, device=mask.device)
+    end = mask.sum(1) * horizon  # the last valid time of each sample
+    closed = (sequence[..., 2] > STACK_GRIP_CLOSED_ABOVE) & (times[None] <= end[:, None])
+    first = torch.where(closed, times, torch.inf).amin(1).clamp_max(steps * horizon)  # (B,) first grasp
+    last = torch.where(closed, times, -torch.inf).amax(1).clamp_min(0)  # last time closed
+    y = sequence[..., 0]
+    y_first = y.gather(1, first.long()[:, None])
+    y_last = y.gather(1, last.long()[:, None])
+    # the first leg ends where the hand is over the first grasp; the last begins where it leaves the last
+    over_first = ((y - y_first).abs() < ARRIVED_M) & (times[None] <= first[:, None])
+    over_last = ((y - y_last).abs() < ARRIVED_M) & (times[None] >= last[:, None]) & (times[None] <= end[:, None])
+    arrive = torch.where(over_first, times, torch.inf).amin(1).clamp_min(1.0)
+    leave = torch.where(over_last, times, -torch.inf).amax(1)
+    ramp_in = (times[None] / arrive[:, None]).clamp(max=1.0)
+    ramp_out = ((end[:, None] - times[None]) / (end - leave).clamp_min(1.0)[:, None]).clamp(0.0, 1.0)
+    weight = torch.where(times[None] > leave[:, None], ramp_out, ramp_in)
+    across = (times[None] / end.clamp_min(1.0)[:, None]).clamp(max=1.0)
+    weight = torch.where(closed.any(1)[:, None], weight, across)  # never grasps: ramps in over the episode
+    return weight[:, : steps * horizon: horizon], weight[:, 1:].reshape(batch_size, steps, horizon)
+
+
 def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int | None) -> dict[str, torch.Tensor]:
     module = getattr(network, "module", network)  # unwrap DistributedDataParallel for its buffers
     images = clean = batch["images"].permute(0, 1, 4, 2, 3).float() / 255.0
@@ -113,6 +174,15 @@ def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int 
     if noise_seed is not None and config.point_noise > 0:
         shape = (1, 2 * config.points)  # one offset per episode: the LSTM cannot average it away over steps
         point_noise = _noise(batch, noise_seed + 2, shape, config.point_noise).to(poses.device)
+    if noise_seed is not None and config.shift_m > 0:
+        dy = _shift(batch, noise_seed + 3, config.shift_m, module.pose_low[0], module.pose_high[0])
+        poses, targets = poses.clone(), targets.clone()
+        on_inputs, on_targets = _shift_profile(batch, config.horizon)
+        poses[..., 0] += (dy / span[0])[:, None] * on_inputs
+        targets[..., 0] += (dy / span[0])[:, None, None] * on_targets
+        moved = torch.zeros(len(dy), 1, 2 * config.points, device=poses.device)
+        moved[..., 0::2] = (config.shift_point_x_per_m * dy)[:, None, None]  # x of every point: (x, y) pairs
+        point_noise = moved if point_noise is None else point_noise + moved
     outputs = network(images, poses, point_noise)  # through the DDP wrapper when there is one: it syncs the gradients
     return qdm_losses(module, outputs, targets, batch["mask"], clean)  # reconstruct the frames without noise
 
