@@ -10,12 +10,14 @@ bins cover every pose the robot met.
 whole scene had been moved: y of the input and target poses by one draw from
 U(-shift_m, shift_m) per episode, kept inside the normalization's range, and
 the x of the attention points the LSTM reads by `shift_point_x_per_m` times as
-much. Home stays where it is: the poses' shift ramps in up to the first grasp
-and out after the last release (`_shift_profile`). The stack's motion at every position is the same motion moved along Y
-(a trained motion moved 10 cm stacks at B and D: docs/results/qdm/attempt-4),
-and so is what the camera sees: the encoder's cup points of a trained qdm lie
-at x = 0.345, 0.466, 0.586, 0.707, 0.828 at A..E, 1.21 per metre. A model
-trained so has seen the cups between A and C with a motion between them.
+much. Home stays where it is: the poses' shift ramps in until the hand is over
+the first grasp and out after it leaves the last one (`_shift_profile`). The
+stack's motion at every position is the same motion moved along Y (a trained
+motion moved 10 cm stacks at B and D: docs/results/qdm/attempt-4), and so is
+what the camera sees: the encoder's cup points of a trained qdm lie at x =
+0.345, 0.466, 0.586, 0.707, 0.828 at A..E, 1.21 per metre. A model trained so
+has seen the cups between A and C with a motion between them (as a fine-tune
+it did not learn to use that: attempt 4).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from dpl_data.dataset import Dataset
 from train.errors import TrainError
 from train.models.qdm import QDMRNN, QDMConfig, qdm_losses
 from train.models.spec import Batch, ModelSpec, Sample, padded_range
+from train.policy_rollout import STACK_GRIP_CLOSED_ABOVE
 
 POSE_NAMES = ["y", "z", "gripper"]
 PLANE_AXES = slice(1, 3)  # obs/ee_pos (x, y, z): the stack arm moves in the Y-Z plane
@@ -133,8 +136,6 @@ def _shift_profile(batch: Batch, horizon: int) -> tuple[torch.Tensor, torch.Tens
     linearly until the hand is over the first grasp (the closure first above the stack's closed
     threshold) and out from where it leaves the last one to the episode's last valid step.
     """
-    from train.policy_rollout import STACK_GRIP_CLOSED_ABOVE
-
     targets, mask = batch["targets"], batch["mask"]
     batch_size, steps = mask.shape
     sequence = torch.cat([batch["poses"][:, :1], targets.flatten(1, 2)], 1)  # (B, S*T+1, 3): times 0..S*T
