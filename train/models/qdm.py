@@ -201,10 +201,9 @@ class QDMRNN(nn.Module):
     def decode_poses(self, logits: torch.Tensor) -> torch.Tensor:
         """(..., 3, N) logits -> (..., 3) normalized values, by the config's decode: the peak's window
         (the paper's) or the whole distribution's mean, which lands between two modes in proportion."""
-        distribution = torch.softmax(logits, dim=-1)
         if self.config.decode == "mean":
-            return (distribution * self.transform.centres).sum(-1)
-        return self.transform.decode(distribution)
+            return self._mean_pose(logits)
+        return self.transform.decode(torch.softmax(logits, dim=-1))
 
     def _mean_pose(self, outputs: torch.Tensor) -> torch.Tensor:
         """(B, 3, N) logits (or (B, 3) values) of one predicted pose -> (B, 3) normalized: the distributions'
