@@ -22,7 +22,7 @@ from dpl_data.dataset import Dataset
 from dpl_data.normalization import MinMax, ranges_from_json, ranges_to_json
 from dpl_data.windows import make_windows
 from train.models.lstm import INPUT_STREAMS, OUTPUT_STREAMS, HandoverLSTM, LSTMConfig, rmse_loss
-from train.models.spec import Batch, ModelSpec, Sample
+from train.models.spec import Batch, ModelSpec, Sample, sample_noise
 
 
 def required_streams(config: LSTMConfig) -> list[str]:
@@ -91,9 +91,8 @@ def losses(network: nn.Module, batch: Batch, config: LSTMConfig, noise_seed: int
     inputs = batch["inputs"] * module.inputs_scale + module.inputs_offset
     targets = batch["targets"] * module.targets_scale + module.targets_offset
     if noise_seed is not None and config.input_noise > 0:
-        draws = [torch.randn(inputs.shape[1:], generator=torch.Generator().manual_seed(noise_seed * 100_003 + int(i)))
-                 for i in batch["index"]]
-        inputs = inputs + torch.stack(draws).to(inputs.device) * config.input_noise
+        noise = sample_noise(batch, noise_seed, tuple(inputs.shape[1:]), config.input_noise)
+        inputs = inputs + noise.to(inputs.device)
     loss = rmse_loss(network(inputs), targets)
     return {"loss": loss}
 

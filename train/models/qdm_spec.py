@@ -31,7 +31,7 @@ from torch import nn
 from dpl_data.dataset import Dataset
 from train.errors import TrainError
 from train.models.qdm import QDMRNN, QDMConfig, qdm_losses
-from train.models.spec import Batch, ModelSpec, Sample, padded_range
+from train.models.spec import Batch, ModelSpec, Sample, padded_range, sample_draws, sample_noise
 from train.policy_rollout import STACK_GRIP_CLOSED_ABOVE
 
 POSE_NAMES = ["y", "z", "gripper"]
@@ -105,18 +105,10 @@ def collate(samples: list[Sample], config: QDMConfig) -> Batch:
             "index": torch.tensor([s["index"] for s in samples])}
 
 
-def _noise(batch: Batch, seed: int, shape: tuple[int, ...], std: float) -> torch.Tensor:
-    """Gaussian noise per sample from (seed, sample index), so a sample's noise is the same on any rank."""
-    draws = [torch.randn(shape, generator=torch.Generator().manual_seed(seed * 100_003 + int(i)))
-             for i in batch["index"]]
-    return torch.stack(draws) * std
-
-
 def _shift(batch: Batch, seed: int, shift_m: float, low: torch.Tensor, high: torch.Tensor) -> torch.Tensor:
     """(B,) shifts along Y [m] per sample from (seed, sample index), each one keeping that episode's
     poses inside [low, high], the bins' range (so a motion at the edge moves inward only)."""
-    draws = torch.stack([torch.rand((), generator=torch.Generator().manual_seed(seed * 100_003 + int(i)))
-                         for i in batch["index"]])
+    draws = sample_draws(batch, seed, (), torch.rand)
     valid = batch["mask"] > 0
     y = batch["targets"][..., 0]  # (B, S, T) [m]; the inputs are among them, except the first pose
     y_min = torch.where(valid[..., None], y, torch.inf).amin((1, 2)).minimum(batch["poses"][:, 0, 0])
@@ -167,17 +159,16 @@ def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int 
     poses = (batch["poses"] - module.pose_low) / span
     targets = (batch["targets"] - module.pose_low) / span
     if noise_seed is not None and config.image_noise > 0:
-        noise = _noise(batch, noise_seed, tuple(images.shape[1:]), config.image_noise / 255.0)
+        noise = sample_noise(batch, noise_seed, tuple(images.shape[1:]), config.image_noise / 255.0)
         images = (images + noise.to(images.device)).clamp(0, 1)
     if noise_seed is not None and config.pose_noise > 0:
-        poses = poses + _noise(batch, noise_seed + 1, tuple(poses.shape[1:]), config.pose_noise).to(poses.device)
+        poses = poses + sample_noise(batch, noise_seed + 1, tuple(poses.shape[1:]), config.pose_noise).to(poses.device)
     point_noise = None
     if noise_seed is not None and config.point_noise > 0:
         shape = (1, 2 * config.points)  # one offset per episode: the LSTM cannot average it away over steps
-        point_noise = _noise(batch, noise_seed + 2, shape, config.point_noise).to(poses.device)
+        point_noise = sample_noise(batch, noise_seed + 2, shape, config.point_noise).to(poses.device)
     if noise_seed is not None and config.shift_m > 0:
         dy = _shift(batch, noise_seed + 3, config.shift_m, module.pose_low[0], module.pose_high[0])
-        poses, targets = poses.clone(), targets.clone()
         on_inputs, on_targets = _shift_profile(batch, config.horizon)
         poses[..., 0] += (dy / span[0])[:, None] * on_inputs
         targets[..., 0] += (dy / span[0])[:, None, None] * on_targets

@@ -40,6 +40,19 @@ RANGE_MARGIN = 0.05  # of the training range, on each side: a policy may go a li
 MIN_SPAN = 1e-3  # a dimension that never moved still gets a range this wide
 
 
+def sample_draws(batch: Batch, seed: int, shape: tuple[int, ...],
+                 draw: Callable[..., torch.Tensor] = torch.randn) -> torch.Tensor:
+    """(B, *shape) random draws, each from its own generator seeded by (seed, sample index), so a sample's
+    draws are the same on any rank and in any batch. `draw` is torch.randn (Gaussian) or torch.rand."""
+    return torch.stack([draw(shape, generator=torch.Generator().manual_seed(seed * 100_003 + int(i)))
+                        for i in batch["index"]])
+
+
+def sample_noise(batch: Batch, seed: int, shape: tuple[int, ...], std: float) -> torch.Tensor:
+    """(B, *shape) Gaussian noise of std `std`, per sample as `sample_draws`."""
+    return sample_draws(batch, seed, shape) * std
+
+
 def padded_range(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) float64 (D,) of `values` (N, D), widened by RANGE_MARGIN and floored at MIN_SPAN."""
     low, high = values.min(0).astype(np.float64), values.max(0).astype(np.float64)

@@ -21,7 +21,7 @@ from torch import nn
 
 from dpl_data.dataset import Dataset
 from train.errors import TrainError
-from train.models.spec import Batch, ModelSpec, Sample, padded_range
+from train.models.spec import Batch, ModelSpec, Sample, padded_range, sample_noise
 from train.models.ssarnn import PAPER_OVERLAP_PX, SSARNNConfig, StochasticSARNN, ssarnn_losses
 
 
@@ -103,13 +103,6 @@ def collate(samples: list[Sample], config: SSARNNConfig) -> Batch:
     return {"images": images, "joints": joints, "mask": mask, "index": torch.tensor([s["index"] for s in samples])}
 
 
-def _noise(batch: Batch, seed: int, shape: tuple[int, ...], std: float) -> torch.Tensor:
-    """Gaussian noise per sample from (seed, sample index): the same on any rank."""
-    draws = [torch.randn(shape, generator=torch.Generator().manual_seed(seed * 100_003 + int(i)))
-             for i in batch["index"]]
-    return torch.stack(draws) * std
-
-
 def normalize_joints(network: nn.Module, joints: torch.Tensor) -> torch.Tensor:
     """Joints in their units -> [-1, 1] over the training range (with margins)."""
     return 2 * (joints - network.joint_low) / (network.joint_high - network.joint_low) - 1
@@ -130,10 +123,10 @@ def losses(network: nn.Module, batch: Batch, config: SSARNNConfig, noise_seed: i
     images, joints = network_inputs(module, batch)
     inputs, joint_inputs = images, joints
     if noise_seed is not None and config.image_noise > 0:
-        noise = _noise(batch, noise_seed, tuple(images.shape[1:]), config.image_noise / 255.0)
+        noise = sample_noise(batch, noise_seed, tuple(images.shape[1:]), config.image_noise / 255.0)
         inputs = (images + noise.to(images.device)).clamp(0, 1)
     if noise_seed is not None and config.joint_noise > 0:
-        joint_inputs = joints + _noise(batch, noise_seed + 1, tuple(joints.shape[1:]), config.joint_noise).to(
+        joint_inputs = joints + sample_noise(batch, noise_seed + 1, tuple(joints.shape[1:]), config.joint_noise).to(
             joints.device)
     outputs = network(inputs, joint_inputs)
     return ssarnn_losses(module, outputs, images, joints, batch["mask"])
