@@ -25,9 +25,10 @@ from torch import nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))
 
-from augment.resample import interpolate_linear, speed_positions  # noqa: E402
 from dpl_data.dataset import open_dataset  # noqa: E402
-from train.eval.trajectory_error import TIME_SCALES, held_out_episodes, run_predictor, trajectory_error  # noqa: E402
+from dpl_data.normalization import MinMax  # noqa: E402
+from teleop.scenes import make_scene  # noqa: E402
+from train.eval.trajectory_error import TIME_SCALES, held_out_episodes, offline_errors, run_predictor  # noqa: E402
 from train.models.lstm import LSTMConfig  # noqa: E402
 from train.models.lstm_spec import episode_features  # noqa: E402
 
@@ -63,13 +64,13 @@ def main() -> None:
     torch.manual_seed(0)
     episodes = training_episodes(args.train)
     human_all, joints_all = np.concatenate([h for h, _ in episodes]), np.concatenate([j for _, j in episodes])
-    h_lo, h_hi, j_lo, j_hi = human_all.min(0), human_all.max(0), joints_all.min(0), joints_all.max(0)
+    human_range, joint_range = MinMax(human_all.min(0), human_all.max(0)), MinMax(joints_all.min(0), joints_all.max(0))
     longest = max(len(h) for h, _ in episodes)
     x, y, mask = torch.zeros(len(episodes), longest, 6), torch.zeros(len(episodes), longest, 7), \
         torch.zeros(len(episodes), longest)
     for k, (h, j) in enumerate(episodes):  # padded at the end: causal, so the padding never reaches a real frame
-        x[k, :len(h)] = torch.from_numpy((h - h_lo) / (h_hi - h_lo))
-        y[k, :len(h)] = torch.from_numpy((j - j_lo) / (j_hi - j_lo))
+        x[k, :len(h)] = torch.from_numpy(human_range.apply(h))
+        y[k, :len(h)] = torch.from_numpy(joint_range.apply(j))
         mask[k, :len(h)] = 1
     net = WholeEpisodeLSTM()
     optimizer = torch.optim.Adam(net.parameters(), 1e-3)
@@ -88,8 +89,7 @@ def main() -> None:
 
     @torch.no_grad()
     def whole_episode(human: np.ndarray) -> np.ndarray:
-        scaled = torch.from_numpy(((human - h_lo) / (h_hi - h_lo)).astype(np.float32))[None]
-        return net(scaled)[0].numpy() * (j_hi - j_lo) + j_lo
+        return joint_range.invert(net(torch.from_numpy(human_range.apply(human))[None])[0].numpy())
 
     predictors = {"whole episode": whole_episode}
     for name in ("lstm-1speed", "promp"):
@@ -97,18 +97,15 @@ def main() -> None:
     data = args.out / "data" / "handover"
     print("| split | method | " + " | ".join(f"{s:g}x" for s in TIME_SCALES) + " |")
     print("|---" * (len(TIME_SCALES) + 2) + "|")
-    for split in ("test", "train"):
-        held = held_out_episodes(data, split)
-        for name, predict in predictors.items():
-            errors = []
-            for scale in TIME_SCALES:
-                per_episode = []
-                for human, joints in held:
-                    at = speed_positions(len(human), scale)
-                    per_episode.append(trajectory_error(interpolate_linear(joints, at),
-                                                        predict(interpolate_linear(human, at))))
-                errors.append(np.mean(per_episode))
-            print(f"| {split} | {name} | " + " | ".join(f"{e:.3f}" for e in errors) + " |")
+    scene = make_scene("handover")
+    try:
+        for split in ("test", "train"):
+            rows = offline_errors(predictors, held_out_episodes(data, split), scene.forward_kinematics)
+            for name in predictors:
+                errors = [row.joint_rad[0] for row in rows if row.method == name]
+                print(f"| {split} | {name} | " + " | ".join(f"{e:.3f}" for e in errors) + " |")
+    finally:
+        scene.close()
 
 
 if __name__ == "__main__":
