@@ -8,7 +8,7 @@ per frame, Adam 1e-3 with a cosine decay, batches of 8 episodes. It is not a mod
 check of the README's diagnosis, in its own process.
 
 Usage (OUT from `dpl reproduce lstm --out OUT`; TRAIN is OUT/data/handover or OUT/data/handover-5speed):
-    python docs/results/lstm/whole_episode.py OUT TRAIN [--epochs 3000]
+    python docs/results/lstm/whole_episode.py OUT TRAIN [--epochs 3000] [--filter-sigma 0.2]
 Prints eq. (3) in joint space [rad] on OUT/data/handover's test and train splits at the seven time
 scales, beside OUT/runs/lstm-1speed and OUT/runs/promp.
 """
@@ -43,8 +43,8 @@ class WholeEpisodeLSTM(nn.Module):
         return self.out(self.lstm(x)[0])
 
 
-def training_episodes(data: Path) -> list[tuple[np.ndarray, np.ndarray]]:
-    dataset, config = open_dataset(data), LSTMConfig()
+def training_episodes(data: Path, filter_sigma_s: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    dataset, config = open_dataset(data), LSTMConfig(filter_sigma_s=filter_sigma_s)
     episodes = []
     for entry in dataset.episodes:
         if entry.get("split", "train") == "train":
@@ -59,10 +59,12 @@ def main() -> None:
     parser.add_argument("out", type=Path)
     parser.add_argument("train", type=Path)
     parser.add_argument("--epochs", type=int, default=3000)
+    parser.add_argument("--filter-sigma", type=float, default=LSTMConfig().filter_sigma_s,
+                        help="Gaussian filter over time of the training episodes [s] (0: none)")
     args = parser.parse_args()
     torch.set_num_threads(2)
     torch.manual_seed(0)
-    episodes = training_episodes(args.train)
+    episodes = training_episodes(args.train, args.filter_sigma)
     human_all, joints_all = np.concatenate([h for h, _ in episodes]), np.concatenate([j for _, j in episodes])
     human_range, joint_range = MinMax(human_all.min(0), human_all.max(0)), MinMax(joints_all.min(0), joints_all.max(0))
     longest = max(len(h) for h, _ in episodes)
