@@ -14,9 +14,10 @@ import numpy as np
 from dpl_data.errors import SceneError
 
 
-def min_jerk(s: float) -> float:
-    """Progress 0..1 at phase `s` (clipped to [0, 1]): zero velocity and acceleration at both ends."""
-    s = min(max(float(s), 0.0), 1.0)
+def min_jerk(s: float | np.ndarray) -> float | np.ndarray:
+    """Progress 0..1 at phase `s` (clipped to [0, 1]), elementwise for an array: zero velocity and
+    acceleration at both ends."""
+    s = np.clip(s, 0.0, 1.0)
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 

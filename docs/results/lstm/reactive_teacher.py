@@ -38,7 +38,7 @@ from teleop.scenes.handover_expert import (  # noqa: E402
     MIN_REPLAN_S,
     REACTION_S,
 )
-from teleop.scenes.min_jerk import QuinticSegment  # noqa: E402
+from teleop.scenes.min_jerk import QuinticSegment, min_jerk  # noqa: E402
 from teleop.scenes.scene import Command, Expert  # noqa: E402
 
 PERCEPTION_DELAY_S = (0.08, 0.14)  # the teacher sees the palm this late (uniform) [s]: visuomotor delay
@@ -63,8 +63,7 @@ def predict_stop(times: np.ndarray, palms: np.ndarray, noticed_s: float) -> tupl
     moved = palms - rest  # (K, 3)
     onsets = noticed_s - FIT_ONSET_BACK_S  # (O,)
     phase = (times[None, None, :] - onsets[:, None, None]) / FIT_DURATIONS_S[None, :, None]  # (O, D, K)
-    s = np.clip(phase, 0.0, 1.0)
-    progress = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+    progress = min_jerk(phase)
     prior = PRIOR_END_M - rest
     numerator = progress @ moved + PRIOR_WEIGHT * prior  # (O, D, 3)
     denominator = (progress * progress).sum(-1, keepdims=True) + PRIOR_WEIGHT
