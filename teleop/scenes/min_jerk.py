@@ -17,7 +17,8 @@ from dpl_data.errors import SceneError
 def min_jerk(s: float | np.ndarray) -> float | np.ndarray:
     """Progress 0..1 at phase `s` (clipped to [0, 1]), elementwise for an array: zero velocity and
     acceleration at both ends."""
-    s = np.clip(s, 0.0, 1.0)
+    # the scalar clamp is 10x faster than np.clip: this runs every physics step of a moving hanger
+    s = np.clip(s, 0.0, 1.0) if isinstance(s, np.ndarray) else min(max(float(s), 0.0), 1.0)
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
