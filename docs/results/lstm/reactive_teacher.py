@@ -112,9 +112,8 @@ class ReactiveHandoverExpert(Expert):
         self._times.append(now)
         self._palms.append(np.asarray(obs["obs/human/palm"], dtype=np.float64).copy())
         times, palms = self._seen(now)
-        if len(times) and self._noticed_s is None:
-            if np.linalg.norm(palms[-1] - palms[0]) >= ONSET_M:
-                self._noticed_s = float(times[-1])
+        if self._noticed_s is None and len(times) and np.linalg.norm(palms[-1] - palms[0]) >= ONSET_M:
+            self._noticed_s = float(times[-1])
         if self._noticed_s is not None:
             end, stop_s = predict_stop(times, palms, self._noticed_s)
             if self._planned is None or np.linalg.norm(end - self._planned[0]) > REPLAN_M or \
