@@ -6,9 +6,10 @@ its wrist keeps the two-finger gripper pointing down, the fingers close along X
 on a cup's wall and hold it by friction. Three hollow cups (cup.py) stand nested
 mouth down on one of five start spots A-E, 10 cm apart along Y. Paper 000
 (Sec. IV-C, Fig. 2(C)) spaced its training spots A, C and E 10 cm apart, with B
-and D halfway between: here they are twice as far apart
-(docs/results/qdm/attempt-3). The task: take them one by one, place the first left, the second
-right beside it, and the third on top, bridging the two.
+and D halfway between: here they are twice as far apart (docs/results/qdm/attempt-3;
+at the paper's spacing qdm fails at B and D as here, attempt-5). The task: take
+them one by one, place the first left, the second right beside it, and the third
+on top, bridging the two.
 
 The pyramid is built left of (towards -Y from) the start spot, so the motion at
 every position is the same motion shifted along Y, and intermediate positions
