@@ -19,7 +19,7 @@ from dpl_data.cli import main
 from teleop.scenes.stack import StackScene
 
 PAPER_POSITIONS = {"A": -0.10, "B": -0.05, "C": 0.0, "D": 0.05, "E": 0.10}
-StackScene.positions = {**StackScene.positions, **PAPER_POSITIONS}
+StackScene.positions = PAPER_POSITIONS  # all five spots, so nothing of the 10 cm layout is left
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))
