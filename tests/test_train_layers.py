@@ -96,6 +96,25 @@ def test_two_modes_decode_to_one_of_them_not_their_mean():
     assert transform.decode(mixture).item() == pytest.approx(0.2, abs=1e-3)
 
 
+def test_the_fit_decode_round_trips_wide_gaussians_within_half_a_bin_edges_included():
+    low, high = torch.tensor([-0.4, 0.0]), torch.tensor([0.23, 1.0])
+    transform = SoftmaxTransform(low, high, bins=2000, sigma_bins=500.0)  # paper 000's 0.25 of the range
+    values = low + (high - low) * torch.linspace(0.0, 1.0, 401)[:, None]
+    decoded = transform.decode_fit(transform.encode(values))
+    assert ((decoded - values).abs() / transform.bin_width).max().item() <= 0.5 + 1e-3
+
+
+def test_on_a_wide_gaussian_with_noisy_logits_the_fit_stays_within_a_bin_where_the_peak_wanders():
+    torch.manual_seed(0)
+    transform = SoftmaxTransform(torch.tensor([0.0]), torch.tensor([1.0]), bins=2000, sigma_bins=500.0)
+    values = torch.rand(200, 1) * 0.8 + 0.1
+    target = transform.encode(values)
+    noisy = torch.softmax(torch.log(target) + 0.01 * torch.randn_like(target), dim=-1)  # 1 % of a logit
+    fit_bins = ((transform.decode_fit(noisy) - values).abs() / transform.bin_width).max().item()
+    mode_bins = ((transform.decode(noisy) - values).abs() / transform.bin_width).max().item()
+    assert fit_bins <= 1.0 and mode_bins > 20.0
+
+
 def test_values_outside_the_range_are_clipped_to_its_edges():
     transform = SoftmaxTransform(torch.tensor([0.0]), torch.tensor([1.0]), bins=50)
     assert transform.decode(transform.encode(torch.tensor([[1.7], [-3.0]]))).flatten().tolist() == \

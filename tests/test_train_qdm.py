@@ -281,6 +281,15 @@ def test_the_mean_decode_lands_between_two_modes_where_the_mode_picks_one():
     assert torch.allclose(mode[1:], mean[1:], atol=0.01) and abs(float(mean[1]) - 0.5) < 0.01
 
 
+def test_the_fit_decode_is_the_transforms_fit_of_the_softmax():
+    from train.models.qdm import QDMRNN
+
+    network = QDMRNN(QDMConfig(**SMALL, sigma_bins=50.0, decode="fit"))
+    logits = torch.randn(4, 3, 200)
+    expected = network.transform.decode_fit(torch.softmax(logits, dim=-1))
+    assert torch.equal(network.decode_poses(logits), expected)
+
+
 def test_a_decode_that_is_neither_mode_nor_mean_is_refused():
     from train.errors import TrainError
 

@@ -127,7 +127,8 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
         point_noise: Annotated[float, typer.Option(
             "--point-noise", help="ours: noise std on the attention points the LSTM reads, normalized [0, 1]")] = 0.0,
         decode: Annotated[str, typer.Option(
-            "--decode", help="pose distribution to value: mode (the paper's peak) or mean")] = "mode",
+            "--decode", help="pose distribution to value: mode (the paper's peak), mean, or fit (for a wide "
+            "--sigma-bins)")] = "mode",
         shift: Annotated[float, typer.Option(
             "--shift", help="ours: move each training episode along Y by up to this [m], poses and points")] = 0.0,
         input_ratio: Annotated[float, typer.Option(

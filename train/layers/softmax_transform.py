@@ -18,6 +18,12 @@ edge bin, so the truncated Gaussian does not pull the value inwards, and a
 distribution with two modes decodes to one of them, not to a value between.
 The symmetric window lies between the peak bin and the true value, hence
 decode(encode(x)) is within half a bin of x everywhere in [low, high].
+
+`decode_fit` is for wide Gaussians (hundreds of bins), whose flat tops make the
+peak bin, and with it the window, jump with small changes of the logits: the bin
+centre whose encoding is nearest the distribution in cross-entropy. It reads all
+the mass, and the encoding's truncation at the edges is in the fit, so it is not
+pulled inwards there; a distribution with two modes decodes between them.
 """
 
 from __future__ import annotations
@@ -69,3 +75,24 @@ class SoftmaxTransform(nn.Module):
         window = ((index - peak).abs() <= reach).to(distribution.dtype)
         weights = distribution * window
         return (weights * self.centres).sum(-1) / weights.sum(-1).clamp_min(1e-30)
+
+    def _log_z(self, like: torch.Tensor) -> torch.Tensor:
+        """(N,) float64 log of the encoding's normalizer at each bin centre, computed once (an N x N pass)."""
+        if getattr(self, "_log_z_cache", None) is None or self._log_z_cache.device != like.device:
+            index = torch.arange(self.bins, device=like.device, dtype=torch.float64)
+            self._log_z_cache = torch.logsumexp(-0.5 * ((index[:, None] - index) / self.sigma_bins) ** 2, dim=-1)
+        return self._log_z_cache
+
+    def decode_fit(self, distribution: torch.Tensor) -> torch.Tensor:
+        """(..., D, N) distributions -> (..., D) values: argmin over bin centres c of CE(p, encode(c)).
+
+        With offsets u in bins, CE = sum_i p_i (u_i - c)^2 / (2 s^2) + log Z(c), whose c-dependent part
+        is (c^2 - 2 c m) / (2 s^2) + log Z(c), m the distribution's mean bin: one pass over N candidates.
+        """
+        # float64: neighbouring candidates differ by about 1 / (2 s^2) in a cost of order N^2 / (2 s^2)
+        p = distribution.double()
+        index = torch.arange(self.bins, device=p.device, dtype=p.dtype)
+        mean_bin = (p * index).sum(-1, keepdim=True) / p.sum(-1, keepdim=True)
+        cost = (index ** 2 - 2 * index * mean_bin) / (2 * self.sigma_bins ** 2) + self._log_z(p)
+        best = cost.argmin(dim=-1, keepdim=True)  # (..., D, 1)
+        return torch.gather(self.centres.expand(*distribution.shape), -1, best)[..., 0]

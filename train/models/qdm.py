@@ -41,7 +41,7 @@ from train.layers.softmax_transform import DEFAULT_SIGMA_BINS
 
 POSE_DIMS = 3  # paper 000: hand y, z in the arm's plane and the gripper
 IMAGE_DECODERS = ("heatmap", "linear")
-DECODES = ("mode", "mean")
+DECODES = ("mode", "mean", "fit")
 
 
 @dataclass
@@ -67,7 +67,7 @@ class QDMConfig:
     image_decoder: str = "heatmap"  # ours: how the reconstruction draws the points, "heatmap" or "linear"
     heatmap_sigma: float = 0.05  # ours: the heatmaps' std, normalized: 1.6 px across, 1 px down at 32 x 20
     point_noise: float = 0.0  # ours: std of one offset per episode on the points the LSTM reads, normalized [0, 1]
-    decode: str = "mode"  # how a pose distribution becomes a value: "mode" (the paper's peak) or "mean"
+    decode: str = "mode"  # pose distribution to value: "mode" (the paper's peak), "mean", "fit" (wide sigma_bins)
     shift_m: float = 0.0  # ours: per-episode shift of the motion along Y, uniform in +-shift_m [m] (see qdm_spec)
     shift_point_x_per_m: float = 1.21  # the points' x per metre of Y: measured on the stack head camera (qdm_spec)
 
@@ -200,9 +200,12 @@ class QDMRNN(nn.Module):
 
     def decode_poses(self, logits: torch.Tensor) -> torch.Tensor:
         """(..., 3, N) logits -> (..., 3) normalized values, by the config's decode: the peak's window
-        (the paper's) or the whole distribution's mean, which lands between two modes in proportion."""
+        (the paper's), the whole distribution's mean, which lands between two modes in proportion, or the
+        value whose encoding fits it best (for wide Gaussians, whose flat tops make the peak jump)."""
         if self.config.decode == "mean":
             return self._mean_pose(logits)
+        if self.config.decode == "fit":
+            return self.transform.decode_fit(torch.softmax(logits, dim=-1))
         return self.transform.decode(torch.softmax(logits, dim=-1))
 
     def _mean_pose(self, outputs: torch.Tensor) -> torch.Tensor:
