@@ -1,0 +1,99 @@
+"""Side check of attempt 6: does the softmax transformation's width decide whether a net interpolates?
+
+The smallest version of qdm's problem at B and D. A cue c (where the cups stand: A = 0, C = 0.5,
+E = 1) maps to a target y = 0.2 + 0.6 c (where the hand must go, normalized to [0, 1]). A small MLP
+learns the three trained pairs, with y as the package's `SoftmaxTransform` distribution over 2000
+bins (cross-entropy; decoded by the paper's peak window, "mode", and for the wider Gaussians also by
+`decode_fit`, "fit"), or as one regressed value (MSE, the "without softmax" ablation). Then it is
+asked at the untrained cues B = 0.25 and D = 0.75 (truth 0.35, 0.65).
+
+A and C are 600 bins apart here, B 300 from each: the stack run's y range is 0.63 m, so A and C
+(20 cm) are 633 bins apart there.
+
+    python docs/results/qdm/attempt-6/sigma_toy.py OUT    # OUT/sigma_toy.md and OUT/sigma_toy.png
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import torch  # noqa: E402
+from torch import nn  # noqa: E402
+
+from train.layers.softmax_transform import SoftmaxTransform  # noqa: E402
+
+BINS, STEPS, SEEDS = 2000, 3000, 3
+PANELS: list[tuple[float | None, str]] = [(4.0, "mode"), (16.0, "mode"), (50.0, "mode"), (150.0, "mode"),
+                                         (150.0, "fit"), (500.0, "mode"), (500.0, "fit"), (None, "regression")]
+TRAINED = torch.tensor([[0.0], [0.5], [1.0]])
+UNTRAINED = torch.tensor([[0.25], [0.75]])
+
+
+def truth(cue: torch.Tensor) -> torch.Tensor:
+    return 0.2 + 0.6 * cue
+
+
+def fit(sigma: float | None, seed: int):
+    """Train on A, C, E; return a function from (n, 1) cues and a decode to (n,) values."""
+    torch.manual_seed(seed)
+    net = nn.Sequential(nn.Linear(1, 64), nn.Tanh(), nn.Linear(64, 64), nn.Tanh(), nn.Linear(64, BINS if sigma else 1))
+    transform = SoftmaxTransform(torch.zeros(1), torch.ones(1), bins=BINS, sigma_bins=sigma or 1.0)
+    goal = transform.encode(truth(TRAINED))[:, 0] if sigma else truth(TRAINED)
+    optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
+    for _ in range(STEPS):
+        out = net(TRAINED)
+        loss = -(goal * torch.log_softmax(out, -1)).sum(-1).mean() if sigma else ((out - goal) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+
+    @torch.no_grad()
+    def predict(cue: torch.Tensor, decode: str) -> torch.Tensor:
+        out = net(cue)
+        if not sigma:
+            return out[:, 0]
+        p = torch.softmax(out, -1)[:, None]
+        return (transform.decode_fit(p) if decode == "fit" else transform.decode(p))[:, 0]
+    return predict
+
+
+def main(out: Path) -> None:
+    torch.set_num_threads(1)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = ["| width (bins) | decode | seed | worst error at A, C, E | B (truth 0.350) | D (truth 0.650) |",
+            "|---|---|---|---|---|---|"]
+    grid = torch.linspace(0, 1, 201)[:, None]
+    figure, axes = plt.subplots(2, 4, figsize=(12.0, 6.0), sharex=True, sharey=True)
+    nets = {}
+    for (sigma, decode), axis in zip(PANELS, axes.flat, strict=True):
+        name = f"{sigma:g}" if sigma else "-"
+        for seed in range(SEEDS):
+            if (sigma, seed) not in nets:  # one net per width and seed, decoded both ways
+                nets[sigma, seed] = fit(sigma, seed)
+            predict = nets[sigma, seed]
+            trained_error = (predict(TRAINED, decode) - truth(TRAINED)[:, 0]).abs().max().item()
+            b, d = predict(UNTRAINED, decode).tolist()
+            rows.append(f"| {name} | {decode} | {seed} | {trained_error:.4f} | {b:.3f} | {d:.3f} |")
+            axis.plot(grid[:, 0], predict(grid, decode), lw=1)
+            print(rows[-1], flush=True)
+        axis.plot(grid[:, 0], truth(grid)[:, 0], "k:", lw=1)
+        axis.plot(TRAINED[:, 0], truth(TRAINED)[:, 0], "ko", ms=4)
+        axis.set_title(f"sigma {name} bins, {decode}" if sigma else decode, fontsize=9)
+        axis.set_xticks([0, 0.25, 0.5, 0.75, 1.0], list("ABCDE"))
+    for axis in axes[:, 0]:
+        axis.set_ylabel("decoded target (normalized)")
+    figure.suptitle("3 trained cues (dots), truth dotted, one line per seed", fontsize=9)
+    figure.tight_layout()
+    figure.savefig(out / "sigma_toy.png", dpi=100)
+    (out / "sigma_toy.md").write_text("\n".join(rows) + "\n")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit("usage: python docs/results/qdm/attempt-6/sigma_toy.py OUT")
+    main(Path(sys.argv[1]))
