@@ -9,7 +9,10 @@ gives sigma = 0.25 without a unit; read as a fraction of the range it spreads on
 value over half of it, read as bins it is almost one-hot and gives the
 cross-entropy no gradient towards the neighbours. We take 4 bins by default
 (0.2 % of the range at N = 2000), wide enough for neighbouring bins to share the
-target and narrow enough to keep two modes apart.
+target and narrow enough to keep two modes apart. That has a cost: with three
+trained layouts a narrow Gaussian makes the net a lookup table that snaps any
+untrained input to a trained target, where from about 150 bins it interpolates,
+learning precision more slowly (docs/results/qdm/attempt-6).
 
 Decoding: the mean of the bin centres weighted by the distribution over a window
 centred on its most probable bin and symmetric about it (at most 3 sigma each
