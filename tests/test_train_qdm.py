@@ -290,7 +290,7 @@ def test_the_fit_decode_is_the_transforms_fit_of_the_softmax():
     assert torch.equal(network.decode_poses(logits), expected)
 
 
-def test_a_decode_that_is_neither_mode_nor_mean_is_refused():
+def test_a_decode_that_is_not_mode_mean_or_fit_is_refused():
     from train.errors import TrainError
 
     with pytest.raises(TrainError, match="decode=median"):

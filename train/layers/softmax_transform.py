@@ -58,6 +58,7 @@ class SoftmaxTransform(nn.Module):
         self.register_buffer("high", high, persistent=False)
         steps = torch.linspace(0.0, 1.0, self.bins)
         self.register_buffer("centres", low[:, None] + (high - low)[:, None] * steps, persistent=False)  # (D, N)
+        self._log_z_cache: torch.Tensor | None = None  # decode_fit's, built on first use (an N x N pass)
 
     @property
     def bin_width(self) -> torch.Tensor:
@@ -81,7 +82,7 @@ class SoftmaxTransform(nn.Module):
 
     def _log_z(self, like: torch.Tensor) -> torch.Tensor:
         """(N,) float64 log of the encoding's normalizer at each bin centre, computed once (an N x N pass)."""
-        if getattr(self, "_log_z_cache", None) is None or self._log_z_cache.device != like.device:
+        if self._log_z_cache is None or self._log_z_cache.device != like.device:
             index = torch.arange(self.bins, device=like.device, dtype=torch.float64)
             self._log_z_cache = torch.logsumexp(-0.5 * ((index[:, None] - index) / self.sigma_bins) ** 2, dim=-1)
         return self._log_z_cache

@@ -38,7 +38,7 @@ def truth(cue: torch.Tensor) -> torch.Tensor:
     return 0.2 + 0.6 * cue
 
 
-def fit(sigma: float | None, seed: int):
+def train_net(sigma: float | None, seed: int):
     """Train on A, C, E; return a function from (n, 1) cues and a decode to (n,) values."""
     torch.manual_seed(seed)
     net = nn.Sequential(nn.Linear(1, 64), nn.Tanh(), nn.Linear(64, 64), nn.Tanh(), nn.Linear(64, BINS if sigma else 1))
@@ -74,7 +74,7 @@ def main(out: Path) -> None:
         name = f"{sigma:g}" if sigma else "-"
         for seed in range(SEEDS):
             if (sigma, seed) not in nets:  # one net per width and seed, decoded both ways
-                nets[sigma, seed] = fit(sigma, seed)
+                nets[sigma, seed] = train_net(sigma, seed)
             predict = nets[sigma, seed]
             trained_error = (predict(TRAINED, decode) - truth(TRAINED)[:, 0]).abs().max().item()
             b, d = predict(UNTRAINED, decode).tolist()
