@@ -29,13 +29,16 @@ faults of re-touching every step's feature maps. `--profile` prints where one
 batched step spends its time instead (torch.profiler; forward by part of the
 network, backward by operation). `--precision bf16` runs the forward pass
 under bfloat16 autocast, as `dpl train ssarnn --precision bf16` does, and adds
-a bfloat16 matmul reference beside the float32 one.
+a bfloat16 matmul reference beside the float32 one. `--compile` runs the
+CNN parts (attention-point CNN with its softmax, feature CNN, decoder) through
+`torch.compile` in both variants; their FLOPs are counted on an eager step
+before, since the counter does not see inside compiled code.
 
 Goals (issue 9): batched at least 1.5x the frames/s of frame by frame at no
 more memory; achieved FLOP/s at least 70 % of matmul's.
 
 Usage: python bench/train_ssarnn.py [--frames 200] [--steps 3] [--threads N] [--repeats 1]
-                                   [--precision fp32|bf16] [--keep-freed-memory] [--profile]
+                                   [--precision fp32|bf16] [--keep-freed-memory] [--compile] [--profile]
 """
 
 from __future__ import annotations
@@ -108,15 +111,21 @@ def _training_step(frame_by_frame: bool, frames: int, precision: str = "fp32"):
     return network, step
 
 
-def _measure(frame_by_frame: bool, frames: int, steps: int, threads: int, precision: str,
+def _measure(frame_by_frame: bool, frames: int, steps: int, threads: int, precision: str, compile_cnns: bool,
              queue: multiprocessing.Queue) -> None:
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
     torch.set_num_threads(threads)
-    _, step = _training_step(frame_by_frame, frames, precision)
+    network, step = _training_step(frame_by_frame, frames, precision)
     with FlopCounterMode(display=False) as counter:
         step()  # also the warm-up
+    compile_s = 0.0
+    if compile_cnns:
+        network.compile_parts()  # what `dpl train ssarnn --compile` runs
+        began = time.perf_counter()
+        step()  # compiles (the last, shorter chunk compiles a second shape)
+        compile_s = time.perf_counter() - began
     began, cpu_began = time.perf_counter(), time.process_time()
     for _ in range(steps):
         step()
@@ -125,13 +134,16 @@ def _measure(frame_by_frame: bool, frames: int, steps: int, threads: int, precis
     queue.put({"frames_per_s": BATCH * frames * steps / seconds, "peak_mb": peak_mb,
                "frames_per_cpu_s": BATCH * frames * steps / cpu_seconds,
                "flops_per_s": counter.get_total_flops() * steps / seconds, "matmul": matmul_flops(threads),
+               "compile_s": compile_s,
                "matmul_bf16": matmul_flops(threads, dtype="bf16") if precision == "bf16" else None})
 
 
-def run(frame_by_frame: bool, frames: int, steps: int, threads: int, precision: str = "fp32") -> dict[str, float]:
+def run(frame_by_frame: bool, frames: int, steps: int, threads: int, precision: str = "fp32",
+        compile_cnns: bool = False) -> dict[str, float]:
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()
-    process = context.Process(target=_measure, args=(frame_by_frame, frames, steps, threads, precision, queue))
+    process = context.Process(target=_measure,
+                              args=(frame_by_frame, frames, steps, threads, precision, compile_cnns, queue))
     process.start()
     result = queue.get()
     process.join()
@@ -207,6 +219,10 @@ def bf16_reference(r: dict[str, float]) -> str:
     return f"= {r['flops_per_s'] / r['matmul_bf16']:5.1%} of bf16 matmul ({r['matmul_bf16'] / 1e9:.1f} GFLOP/s)  "
 
 
+def compile_note(r: dict[str, float]) -> str:
+    return f"compiled in {r['compile_s']:.0f} s  " if r["compile_s"] else ""
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200, help="time steps per sequence")
@@ -216,13 +232,14 @@ def main() -> None:
     parser.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
                         help="bf16: bfloat16 autocast of the forward pass")
     parser.add_argument("--keep-freed-memory", action="store_true", help="glibc keeps freed memory (no trimming)")
+    parser.add_argument("--compile", action="store_true", help="the CNN parts through torch.compile")
     parser.add_argument("--profile", action="store_true", help="where one batched step spends its time")
     args = parser.parse_args()
     if args.keep_freed_memory:
         os.environ.update(KEEP_FREED_MEMORY)  # the spawned processes start with it
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; batch {BATCH} x {args.frames} frames "
           f"of 64x64 stereo, {args.steps} timed steps, {args.threads} threads, {args.precision}"
-          f"{', freed memory kept' if args.keep_freed_memory else ''}")
+          f"{', freed memory kept' if args.keep_freed_memory else ''}{', CNNs compiled' if args.compile else ''}")
     if args.profile:
         rows = profile(args.frames, args.threads, args.precision)
         for label, seconds in rows:
@@ -230,15 +247,15 @@ def main() -> None:
         return
     runs: dict[str, list[dict[str, float]]] = {"batched CNN": [], "frame by frame": []}
     for _ in range(args.repeats):
-        runs["batched CNN"].append(run(False, args.frames, args.steps, args.threads, args.precision))
-        runs["frame by frame"].append(run(True, args.frames, args.steps, args.threads, args.precision))
+        runs["batched CNN"].append(run(False, args.frames, args.steps, args.threads, args.precision, args.compile))
+        runs["frame by frame"].append(run(True, args.frames, args.steps, args.threads, args.precision, args.compile))
     best = {name: max(results, key=lambda r: r["frames_per_s"]) for name, results in runs.items()}
     for name, r in best.items():
         spread = ", ".join(f"{x['frames_per_s']:.1f}" for x in runs[name])
         print(f"{name:>15}: {r['frames_per_s']:7.1f} frames/s  peak RSS {r['peak_mb']:7.0f} MB  "
               f"{r['flops_per_s'] / 1e9:6.2f} GFLOP/s = {r['flops_per_s'] / r['matmul']:5.1%} of matmul "
               f"({r['matmul'] / 1e9:.1f} GFLOP/s)  {bf16_reference(r)}{r['frames_per_cpu_s']:.1f} frames per CPU-s  "
-              f"[runs: {spread} frames/s]")
+              f"{compile_note(r)}[runs: {spread} frames/s]")
     batched, single = best["batched CNN"], best["frame by frame"]
     print(f"throughput ratio batched / frame by frame: {batched['frames_per_s'] / single['frames_per_s']:.2f}x "
           f"(goal >= 1.5x); memory ratio {batched['peak_mb'] / single['peak_mb']:.2f}x (goal <= 1.0x); "

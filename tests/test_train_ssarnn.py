@@ -39,9 +39,10 @@ def _config(model: int, **extra) -> SSARNNConfig:
 
 
 def _train(data: Path, out: Path, config: SSARNNConfig, epochs: int, lr: float = 3e-3,
-           precision: str = "fp32") -> list[dict[str, float]]:
+           precision: str = "fp32", compile_parts: bool = False) -> list[dict[str, float]]:
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=2, learning_rate=lr, seed=0,
-                           checkpoint_every=epochs, device="cpu", threads=1, precision=precision)
+                           checkpoint_every=epochs, device="cpu", threads=1, precision=precision,
+                           compile=compile_parts)
     return train(model_spec("ssarnn"), config, options).rows
 
 
@@ -193,6 +194,26 @@ def test_bf16_trains_in_bfloat16_and_its_loss_falls(towel_data, tmp_path) -> Non
     assert bf16[-1]["train_loss"] < bf16[0]["train_loss"]
     assert bf16[-1]["train_joint_error"] < bf16[0]["train_joint_error"]
     assert json.loads((tmp_path / "bf16" / "config.json").read_text())["training"]["precision"] == "bf16"
+
+
+def test_compiled_cnns_train_as_eager_does_and_save_the_same_weights(towel_data, tmp_path) -> None:
+    """--compile: the same losses epoch by epoch (to float32 rounding), a checkpoint whose keys are the eager
+    network's, which loads into an eager policy."""
+    eager = _train(towel_data, tmp_path / "eager", _config(6), epochs=2)
+    compiled = _train(towel_data, tmp_path / "compiled", _config(6), epochs=2, compile_parts=True)
+    for a, b in zip(eager, compiled, strict=True):
+        assert b["train_loss"] == pytest.approx(a["train_loss"], rel=1e-4, abs=1e-5)
+        assert b["train_joint_error"] == pytest.approx(a["train_joint_error"], rel=1e-4)
+    assert compiled[-1]["train_loss"] < compiled[0]["train_loss"]
+    weights = [torch.load(tmp_path / run / "checkpoint.pt", weights_only=False)["network"]
+               for run in ("eager", "compiled")]
+    assert list(weights[0]) == list(weights[1])
+    # the attention-point CNN's last bias shifts a whole map, which its spatial softmax ignores: its gradient is
+    # rounding noise, and Adam turns noise into steps of the learning rate, so it is not compared
+    trained = [k for k in weights[0] if k != "encoder.points.4.bias"]
+    assert all(torch.allclose(weights[0][k], weights[1][k], atol=1e-4) for k in trained)
+    assert load_policy(tmp_path / "compiled") is not None
+    assert json.loads((tmp_path / "compiled" / "config.json").read_text())["training"]["compile"] is True
 
 
 def test_dpl_train_refuses_an_unknown_precision_in_one_line(towel_data, tmp_path) -> None:

@@ -42,7 +42,8 @@ PrecisionOpt = Annotated[str, typer.Option("--precision", help="fp32 | bf16 (bfl
 
 def run_training(model: str, config_values: dict[str, Any], data: Path | None, epochs: int | None, quick: bool,
                  out: Path | None, resume: bool, batch_size: int | None, lr: float | None, seed: int,
-                 checkpoint_every: int, device: str, threads: int | None = None, precision: str = "fp32") -> None:
+                 checkpoint_every: int, device: str, threads: int | None = None, precision: str = "fp32",
+                 compile_parts: bool = False) -> None:
     """The shared body of every `dpl train MODEL` command."""
     from train.models import model_spec
     from train.run_dir import latest_run, new_run_path
@@ -66,7 +67,8 @@ def run_training(model: str, config_values: dict[str, Any], data: Path | None, e
     config = spec.config(**config_values)
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=batch_size or spec.batch_size,
                            learning_rate=lr or spec.learning_rate, seed=seed, checkpoint_every=checkpoint_every,
-                           device=device, resume=resume, threads=threads, precision=precision)
+                           device=device, resume=resume, threads=threads, precision=precision,
+                           compile=compile_parts)
     if options.batch_size < 1 or not options.learning_rate > 0:
         raise TrainError(f"--batch-size must be >= 1 and --lr > 0, "
                          f"got {options.batch_size} and {options.learning_rate}")

@@ -68,6 +68,7 @@ class TrainOptions:
     resume: bool = False
     threads: int | None = None  # torch CPU threads (None: the model's preference, else torch's default)
     precision: str = "fp32"
+    compile: bool = False  # the model's compile_parts() (ssarnn: its CNNs through torch.compile)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -242,6 +243,10 @@ def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progre
 
     torch.manual_seed(options.seed)
     network = spec.build(config, normalization).to(device)
+    if options.compile:
+        if not hasattr(network, "compile_parts"):
+            raise TrainError(f"--compile: {spec.name} has no compiled path (ssarnn has)")
+        network.compile_parts()
     optimizer = torch.optim.Adam(network.parameters(), lr=options.learning_rate)
     generator = torch.Generator().manual_seed(options.seed)
     start_epoch, rows, best = 0, [], math.inf

@@ -222,6 +222,19 @@ class StochasticSARNN(nn.Module):
     def initial_state(self, batch: int, device: torch.device | None = None) -> list:
         return self.rnn.initial_state(batch, device)
 
+    def compile_parts(self) -> None:
+        """Run the CNN parts (attention points with their softmax, features, decoder) through torch.compile.
+
+        Both forward paths call exactly these three, so batched and frame-by-frame training and `step` all use
+        them; the LSTM loop stays eager (compiling it would unroll every time step). Static shapes: one kernel
+        set per chunk shape (a sequence's last, shorter chunk compiles once more). The parameters are the
+        module's own, so the state dict is unchanged. Measured on a 2-core CPU (bench/train_ssarnn.py --compile,
+        README): 0.98-1.36x the eager frames/s, after 8-57 s of compiling; untried on a GPU.
+        """
+        self.encoder.attend = torch.compile(self.encoder.attend, dynamic=False)
+        self.encoder.describe = torch.compile(self.encoder.describe, dynamic=False)
+        self.decoder.forward = torch.compile(self.decoder.forward, dynamic=False)
+
     def _heads(self, h_point: torch.Tensor, h_joint: torch.Tensor) -> tuple[torch.Tensor, ...]:
         points = torch.sigmoid(self.point_head(h_point)).view(*h_point.shape[:-1], self.cams, -1, 2)
         mean = torch.tanh(self.mean_head(h_joint))
