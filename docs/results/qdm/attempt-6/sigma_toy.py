@@ -7,6 +7,10 @@ bins (cross-entropy; decoded by the paper's peak window, "mode", and for the wid
 `decode_fit`, "fit"), or as one regressed value (MSE, the "without softmax" ablation). Then it is
 asked at the untrained cues B = 0.25 and D = 0.75 (truth 0.35, 0.65).
 
+A second table anneals the width: the same net trained at 500 bins, then on at ever narrower
+widths (STEPS steps each), to see whether a net that learned to interpolate keeps it when its
+targets sharpen.
+
 A and C are 600 bins apart here, B 300 from each: the stack run's y range is 0.63 m, so A and C
 (20 cm) are 633 bins apart there.
 
@@ -30,6 +34,7 @@ from train.layers.softmax_transform import SoftmaxTransform  # noqa: E402
 BINS, STEPS, SEEDS = 2000, 3000, 3
 PANELS: list[tuple[float | None, str]] = [(4.0, "mode"), (16.0, "mode"), (50.0, "mode"), (150.0, "mode"),
                                          (150.0, "fit"), (500.0, "mode"), (500.0, "fit"), (None, "regression")]
+ANNEALED = [(500.0, 250.0, 150.0), (500.0, 150.0, 50.0, 16.0, 4.0)]  # widths in training order
 TRAINED = torch.tensor([[0.0], [0.5], [1.0]])
 UNTRAINED = torch.tensor([[0.25], [0.75]])
 
@@ -38,19 +43,21 @@ def truth(cue: torch.Tensor) -> torch.Tensor:
     return 0.2 + 0.6 * cue
 
 
-def train_net(sigma: float | None, seed: int):
-    """Train on A, C, E; return a function from (n, 1) cues and a decode to (n,) values."""
+def train_net(sigma: float | tuple[float, ...] | None, seed: int):
+    """Train on A, C, E (STEPS steps per width of a tuple, in order; None: regression); return a function
+    from (n, 1) cues and a decode to (n,) values, decoded at the last width."""
     torch.manual_seed(seed)
     net = nn.Sequential(nn.Linear(1, 64), nn.Tanh(), nn.Linear(64, 64), nn.Tanh(), nn.Linear(64, BINS if sigma else 1))
-    transform = SoftmaxTransform(torch.zeros(1), torch.ones(1), bins=BINS, sigma_bins=sigma or 1.0)
-    goal = transform.encode(truth(TRAINED))[:, 0] if sigma else truth(TRAINED)
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
-    for _ in range(STEPS):
-        out = net(TRAINED)
-        loss = -(goal * torch.log_softmax(out, -1)).sum(-1).mean() if sigma else ((out - goal) ** 2).mean()
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
+    for width in (sigma if isinstance(sigma, tuple) else (sigma,)):
+        transform = SoftmaxTransform(torch.zeros(1), torch.ones(1), bins=BINS, sigma_bins=width or 1.0)
+        goal = transform.encode(truth(TRAINED))[:, 0] if width else truth(TRAINED)
+        for _ in range(STEPS):
+            out = net(TRAINED)
+            loss = -(goal * torch.log_softmax(out, -1)).sum(-1).mean() if width else ((out - goal) ** 2).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
 
     @torch.no_grad()
     def predict(cue: torch.Tensor, decode: str) -> torch.Tensor:
@@ -90,6 +97,18 @@ def main(out: Path) -> None:
     figure.suptitle("3 trained cues (dots), truth dotted, one line per seed", fontsize=9)
     figure.tight_layout()
     figure.savefig(out / "sigma_toy.png", dpi=100)
+    rows += ["", "Annealed: trained at each width in turn, STEPS steps each, decoded at the last.", "",
+             "| widths (bins), in order | decode | seed | worst error at A, C, E | B (truth 0.350) | D (truth 0.650) |",
+             "|---|---|---|---|---|---|"]
+    for widths in ANNEALED:
+        for seed in range(SEEDS):
+            predict = train_net(widths, seed)
+            for decode in ("mode", "fit"):
+                trained_error = (predict(TRAINED, decode) - truth(TRAINED)[:, 0]).abs().max().item()
+                b, d = predict(UNTRAINED, decode).tolist()
+                rows.append(f"| {' > '.join(f'{w:g}' for w in widths)} | {decode} | {seed} | {trained_error:.4f} "
+                            f"| {b:.3f} | {d:.3f} |")
+                print(rows[-1], flush=True)
     (out / "sigma_toy.md").write_text("\n".join(rows) + "\n")
 
 
