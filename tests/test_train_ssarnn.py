@@ -216,6 +216,13 @@ def test_compiled_cnns_train_as_eager_does_and_save_the_same_weights(towel_data,
     assert json.loads((tmp_path / "compiled" / "config.json").read_text())["training"]["compile"] is True
 
 
+def test_compile_is_refused_for_a_model_without_a_compiled_path_before_anything_is_written(tmp_path) -> None:
+    options = TrainOptions(data=tmp_path / "stack", out=tmp_path / "run", epochs=1, device="cpu", compile=True)
+    with pytest.raises(TrainError, match="^--compile: qdm has no compiled path"):
+        train(model_spec("qdm"), model_spec("qdm").config(), options)
+    assert not (tmp_path / "run").exists()
+
+
 def test_dpl_train_refuses_an_unknown_precision_in_one_line(towel_data, tmp_path) -> None:
     result = subprocess.run([sys.executable, "-m", "dpl_data.cli", "train", "ssarnn", "--data", str(towel_data),
                              "--out", str(tmp_path / "run"), "--model", "1", "--precision", "fp16"],

@@ -224,6 +224,8 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
 
 def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progress | None) -> TrainResult:
     check_precision(options.precision)
+    if options.compile and not spec.compilable:
+        raise TrainError(f"--compile: {spec.name} has no compiled path (ssarnn has)")
     rank, world, device = _start_process(spec, options)
     run = options.out
     config, normalization, checkpoint = _open_run(spec, config, run, options.resume)
@@ -244,8 +246,6 @@ def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progre
     torch.manual_seed(options.seed)
     network = spec.build(config, normalization).to(device)
     if options.compile:
-        if not hasattr(network, "compile_parts"):
-            raise TrainError(f"--compile: {spec.name} has no compiled path (ssarnn has)")
         network.compile_parts()
     optimizer = torch.optim.Adam(network.parameters(), lr=options.learning_rate)
     generator = torch.Generator().manual_seed(options.seed)

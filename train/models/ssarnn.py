@@ -229,7 +229,7 @@ class StochasticSARNN(nn.Module):
         them; the LSTM loop stays eager (compiling it would unroll every time step). Static shapes: one kernel
         set per chunk shape (a sequence's last, shorter chunk compiles once more). The parameters are the
         module's own, so the state dict is unchanged. Measured on a 2-core CPU (bench/train_ssarnn.py --compile,
-        README): 0.98-1.36x the eager frames/s, after 8-57 s of compiling; untried on a GPU.
+        README): 0.98-1.36x the eager frames/s, after 8-80 s of compiling; untried on a GPU.
         """
         self.encoder.attend = torch.compile(self.encoder.attend, dynamic=False)
         self.encoder.describe = torch.compile(self.encoder.describe, dynamic=False)
