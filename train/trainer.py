@@ -68,7 +68,7 @@ class TrainOptions:
     resume: bool = False
     threads: int | None = None  # torch CPU threads (None: the model's preference, else torch's default)
     precision: str = "fp32"
-    compile: bool = False  # the model's compile_parts() (ssarnn: its CNNs through torch.compile)
+    compile: bool = False  # the spec's compile_parts (ssarnn: its CNNs through torch.compile)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -224,7 +224,7 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
 
 def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progress | None) -> TrainResult:
     check_precision(options.precision)
-    if options.compile and not spec.compilable:
+    if options.compile and spec.compile_parts is None:
         raise TrainError(f"--compile: {spec.name} has no compiled path (ssarnn has)")
     rank, world, device = _start_process(spec, options)
     run = options.out
@@ -246,7 +246,7 @@ def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progre
     torch.manual_seed(options.seed)
     network = spec.build(config, normalization).to(device)
     if options.compile:
-        network.compile_parts()
+        spec.compile_parts(network)
     optimizer = torch.optim.Adam(network.parameters(), lr=options.learning_rate)
     generator = torch.Generator().manual_seed(options.seed)
     start_epoch, rows, best = 0, [], math.inf

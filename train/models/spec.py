@@ -77,7 +77,7 @@ class ModelSpec:
     epochs: the paper's default; quick: config and trainer overrides for `--quick`.
     cpu_threads: torch threads on the CPU (None: torch's default); small networks run faster on one
         thread than on several that wait for each other (measured 40x on the lstm under load).
-    compilable: its network has compile_parts() (torch.compile of its heavy parts, `--compile`).
+    compile_parts(network): torch.compile of the network's heavy parts, for `--compile` (None: the model has none).
     """
 
     name: str
@@ -95,4 +95,4 @@ class ModelSpec:
     learning_rate: float = 1e-3
     quick: dict[str, Any] = field(default_factory=dict)
     cpu_threads: int | None = None
-    compilable: bool = False
+    compile_parts: Callable[[nn.Module], None] | None = None

@@ -181,7 +181,7 @@ SPEC = ModelSpec(
     epochs=4000, batch_size=7, learning_rate=1e-4,  # paper 001, Sec. IV-B
     # --quick: 5 epochs of a half-width CNN at lr 1e-3
     quick={"epochs": 5, "config": {"channels": (8, 16)}, "learning_rate": 1e-3},
-    compilable=True,
+    compile_parts=StochasticSARNN.compile_parts,
 )
 
 __all__ = ["SPEC", "SSARNNPolicy"]
