@@ -69,6 +69,13 @@ def train_net(sigma: float | tuple[float, ...] | None, seed: int):
     return predict
 
 
+def row(label: str, decode: str, seed: int, predict) -> str:
+    """One table row: the worst error at the trained cues and the decoded B and D."""
+    trained_error = (predict(TRAINED, decode) - truth(TRAINED)[:, 0]).abs().max().item()
+    b, d = predict(UNTRAINED, decode).tolist()
+    return f"| {label} | {decode} | {seed} | {trained_error:.4f} | {b:.3f} | {d:.3f} |"
+
+
 def main(out: Path) -> None:
     torch.set_num_threads(1)
     out.mkdir(parents=True, exist_ok=True)
@@ -83,9 +90,7 @@ def main(out: Path) -> None:
             if (sigma, seed) not in nets:  # one net per width and seed, decoded both ways
                 nets[sigma, seed] = train_net(sigma, seed)
             predict = nets[sigma, seed]
-            trained_error = (predict(TRAINED, decode) - truth(TRAINED)[:, 0]).abs().max().item()
-            b, d = predict(UNTRAINED, decode).tolist()
-            rows.append(f"| {name} | {decode} | {seed} | {trained_error:.4f} | {b:.3f} | {d:.3f} |")
+            rows.append(row(name, decode, seed, predict))
             axis.plot(grid[:, 0], predict(grid, decode), lw=1)
             print(rows[-1], flush=True)
         axis.plot(grid[:, 0], truth(grid)[:, 0], "k:", lw=1)
@@ -104,10 +109,7 @@ def main(out: Path) -> None:
         for seed in range(SEEDS):
             predict = train_net(widths, seed)
             for decode in ("mode", "fit"):
-                trained_error = (predict(TRAINED, decode) - truth(TRAINED)[:, 0]).abs().max().item()
-                b, d = predict(UNTRAINED, decode).tolist()
-                rows.append(f"| {' > '.join(f'{w:g}' for w in widths)} | {decode} | {seed} | {trained_error:.4f} "
-                            f"| {b:.3f} | {d:.3f} |")
+                rows.append(row(" > ".join(f"{w:g}" for w in widths), decode, seed, predict))
                 print(rows[-1], flush=True)
     (out / "sigma_toy.md").write_text("\n".join(rows) + "\n")
 
