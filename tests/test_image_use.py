@@ -147,3 +147,20 @@ def test_also_adds_each_untrained_episode_with_its_own_frames_only(trained):
     assert [(r.poses_of, r.frames_of) for r in extra] == [("A", "A"), ("C", "C"), ("E", "E")]
     own = {r.poses_of: r for r in rows if r.poses_of == r.frames_of}
     assert all(r == own[r.poses_of] for r in extra)  # the same rollout as the trained pair's own row
+
+
+def test_free_rollout_reads_only_the_first_recorded_pose_and_feeds_back_its_own(trained):
+    from train.eval.image_use import _episodes, _qdm_network, _rollout
+
+    run, data = trained
+    network = _qdm_network(run, "best")
+    frames, poses = _episodes(data, network.config.camera, "train")["A"]
+    moved = poses.copy()
+    moved[1:, 0] += 0.05  # every recorded pose after the first, 5 cm along y
+    forced, free = _rollout(network, frames, poses, 4), _rollout(network, frames, poses, 4, free=True)
+    assert free[2][0] == forced[2][0]  # step 0: both were fed the first recorded pose
+    assert free[2][1:] != forced[2][1:]  # after it, the model's own poses instead of the recorded ones
+    assert _rollout(network, frames, moved, 4, free=True)[2] == free[2]
+    assert _rollout(network, frames, moved, 4)[2] != forced[2]
+    rows = image_use(run, data, steps=4, free=True)
+    assert rows[0].predicted_y == free[2] and rows[0].pose_error == pytest.approx(free[0])

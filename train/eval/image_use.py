@@ -8,7 +8,7 @@ demonstrations moves its encoder's attention points but not its poses. Measured 
 the first `steps` inputs, where every demonstration starts from the same pose and
 only the image tells where the cups are.
 
-    python -m train.eval.image_use RUN --data DIR [--steps 15] [--weights best|last] [--onset 8]
+    python -m train.eval.image_use RUN --data DIR [--steps 15] [--weights best|last] [--onset 8] [--free]
                                    [--also DIR] [--picture FILE]
 
 `--onset N` adds a second table: the y (m, the axis the stack's positions lie
@@ -19,7 +19,10 @@ onset for every frames column; one that ignores the pose, for every poses row.
 with its own poses and frames: does the model follow B's recorded onset, or
 snap onto a trained one? `--picture FILE` draws the encoder's points on the
 first frame of every training episode and of every `--also` episode: do the
-points follow the cups from position to position?
+points follow the cups from position to position? `--free` feeds the model its
+own predicted pose of t+T as the next input instead of the recorded one (only
+the first pose is recorded), with the recorded frames: does a drift in closed
+loop come from the pose it is fed back, or already from what it sees?
 """
 
 from __future__ import annotations
@@ -66,20 +69,24 @@ def _images(frames: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float() / 255.0
 
 
-def _rollout(network: QDMRNN, frames: np.ndarray, poses: np.ndarray,
-             steps: int) -> tuple[float, np.ndarray, tuple[float, ...]]:
-    """Teacher-forced steps: (mean pose error, points (steps, K, 2), predicted y of t+T at each step [m])."""
+def _rollout(network: QDMRNN, frames: np.ndarray, poses: np.ndarray, steps: int,
+             free: bool = False) -> tuple[float, np.ndarray, tuple[float, ...]]:
+    """Teacher-forced steps (`free`: fed its own poses after the first): (mean pose error, points (steps, K, 2),
+    predicted y of t+T at each step [m])."""
     horizon, low, span = network.config.horizon, network.pose_low, network.pose_high - network.pose_low
     images = _images(frames[: steps * horizon: horizon])
     state, errors, predicted_y = network.initial_state(1), [], []
-    for s in range(steps):
-        pose = (torch.from_numpy(poses[s * horizon]) - low) / span
-        predicted, _, state = network.step(images[s: s + 1], pose[None], state)
-        truth = (torch.from_numpy(poses[s * horizon + 1: (s + 1) * horizon + 1]) - low) / span
-        errors.append(float((predicted[0] - truth).abs().mean()))
-        predicted_y.append(float(predicted[0, -1, 0] * span[0] + low[0]))
-    with torch.no_grad():  # what it sees, in one call (step returns the decoded points at t+T)
-        points = network.encoder(images).numpy()
+    pose = (torch.from_numpy(poses[0]) - low) / span
+    with torch.no_grad():
+        for s in range(steps):
+            if not free:
+                pose = (torch.from_numpy(poses[s * horizon]) - low) / span
+            predicted, _, state = network.step(images[s: s + 1], pose[None], state)
+            pose = predicted[0, -1]  # t+T: the next input's time
+            truth = (torch.from_numpy(poses[s * horizon + 1: (s + 1) * horizon + 1]) - low) / span
+            errors.append(float((predicted[0] - truth).abs().mean()))
+            predicted_y.append(float(predicted[0, -1, 0] * span[0] + low[0]))
+        points = network.encoder(images).numpy()  # what it sees, in one call (step decodes the points at t+T)
     return float(np.mean(errors)), points, tuple(predicted_y)
 
 
@@ -97,10 +104,10 @@ def _episodes(data: Path, camera: str, split: str | None) -> dict[str, tuple[np.
 
 
 def image_use(run: Path, data: Path, steps: int = 15, weights: str = "best",
-              also: tuple[Path, ...] = ()) -> list[ImageUse]:
+              also: tuple[Path, ...] = (), free: bool = False) -> list[ImageUse]:
     """Every (poses, frames) pair of `data`'s training episodes, own frames first for each, then each episode
     of the `also` datasets (untrained positions) with its own frames only; `weights` "last" measures
-    checkpoint.pt instead of best.pt."""
+    checkpoint.pt instead of best.pt; `free` feeds each rollout its own poses after the first."""
     network = _qdm_network(run, weights)
     horizon = network.config.horizon
     episodes = _episodes(data, network.config.camera, "train")
@@ -113,11 +120,11 @@ def image_use(run: Path, data: Path, steps: int = 15, weights: str = "best",
     rows = []
     for k, (name, (own_frames, poses)) in enumerate([*episodes.items(), *untrained]):
         recorded = tuple(float(poses[(s + 1) * horizon, 0]) for s in range(steps))
-        error, own_points, predicted = _rollout(network, own_frames, poses, steps)  # the own row, run once
+        error, own_points, predicted = _rollout(network, own_frames, poses, steps, free)  # the own row, run once
         rows.append(ImageUse(name, name, error, 0.0, predicted, recorded))
         others = [o for o in episodes if o != name] if k < len(episodes) else []  # untrained: own frames only
         for other in others:
-            error, points, predicted = _rollout(network, episodes[other][0], poses, steps)
+            error, points, predicted = _rollout(network, episodes[other][0], poses, steps, free)
             rows.append(ImageUse(name, other, error, float(np.abs(points - own_points).mean()), predicted, recorded))
     return rows
 
@@ -152,10 +159,12 @@ def main(run: Annotated[Path, typer.Argument(help="a qdm run directory")],
          picture: Annotated[Path | None, typer.Option("--picture", help="PNG: points on every first frame")] = None,
          also: Annotated[list[Path] | None, typer.Option("--also", help="datasets of untrained positions: "
                                                            "their own rows, and their frames in --picture")] = None,
+         free: Annotated[bool, typer.Option("--free", help="feed the model its own predicted poses after the "
+                                                           "first, with the recorded frames")] = False,
          ) -> None:
     """Print the pose error and the points' movement with own and swapped frames."""
     try:
-        rows = image_use(run, data, steps, weights, tuple(also or ()))
+        rows = image_use(run, data, steps, weights, tuple(also or ()), free)
         if picture is not None:
             first_frame_points(run, [data, *(also or [])], picture, weights)
     except DplError as error:  # a bad run or dataset: one line, no traceback
