@@ -36,7 +36,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from train.layers import FlatLSTM, HierarchicalLSTM, InverseSpatialSoftmax, SoftmaxTransform, SpatialSoftmax
+from train.layers import (FlatLSTM, HierarchicalLSTM, InverseSpatialSoftmax, SoftmaxTransform, SpatialSoftmax,
+                          channels_last)
 from train.layers.softmax_transform import DEFAULT_SIGMA_BINS
 
 POSE_DIMS = 3  # paper 000: hand y, z in the arm's plane and the gripper
@@ -101,7 +102,7 @@ class PointEncoder(nn.Module):
         self.softmax = SpatialSoftmax(temperature)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        return self.softmax(self.convs(images))
+        return self.softmax(self.convs(channels_last(images)))
 
 
 class HeatmapDecoder(nn.Module):
@@ -121,7 +122,7 @@ class HeatmapDecoder(nn.Module):
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         lead = points.shape[:-1]
         heat = self.heatmap(points.reshape(-1, self.points, 2))
-        return (self.convs(heat).flatten(1) + self.background).reshape(*lead, -1)
+        return (self.convs(channels_last(heat)).flatten(1) + self.background).reshape(*lead, -1)
 
 
 class QDMRNN(nn.Module):

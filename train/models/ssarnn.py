@@ -35,7 +35,7 @@ import torch
 from torch import nn
 
 from train.errors import TrainError
-from train.layers import ConvTranspose2dAsConv, FlatLSTM, HierarchicalLSTM, InverseSpatialSoftmax
+from train.layers import ConvTranspose2dAsConv, FlatLSTM, HierarchicalLSTM, InverseSpatialSoftmax, channels_last
 from train.layers.spatial_softmax import pixel_grid
 
 JOINT_DIMS = 9  # paper 001, Sec. IV-A: 8 arm joints and the gripper
@@ -128,12 +128,6 @@ class Windows(nn.Module):
         return torch.stack([x, points[..., 1]], dim=-1)
 
 
-def _channels_last(images: torch.Tensor) -> torch.Tensor:
-    """(N, ch, H, W) in channels-last memory (a no-op when it already is): oneDNN's convolutions run
-    forward and backward about 1.7x faster than in the default layout (measured, 64 x 64 images)."""
-    return images.contiguous(memory_format=torch.channels_last)
-
-
 class StereoEncoder(nn.Module):
     """(N, C, 3, H, W) images in [0, 1] -> points (N, C, K, 2) in window coordinates, features (N, C, K, H, W).
 
@@ -161,7 +155,7 @@ class StereoEncoder(nn.Module):
     def attend(self, images: torch.Tensor) -> torch.Tensor:
         """(N, C, 3, H, W) -> attention points (N, C, K, 2) in window coordinates."""
         n, c, _, h, w = images.shape
-        flat = _channels_last(images.reshape(n * c, 3, h, w))  # both cameras through one CNN call
+        flat = channels_last(images.reshape(n * c, 3, h, w))  # both cameras through one CNN call
         maps = self.points(flat).contiguous().view(n, c, -1, h, w) / self.temperature
         maps = maps.masked_fill_(~self.windows.mask[None, :, None, None, :], float("-inf"))
         weights = torch.softmax(maps.flatten(-2), dim=-1).view_as(maps)
@@ -172,7 +166,7 @@ class StereoEncoder(nn.Module):
     def describe(self, images: torch.Tensor) -> torch.Tensor:
         """(N, C, 3, H, W) -> feature maps (N, C, K, H, W) (channels-last within each image)."""
         n, c, _, h, w = images.shape
-        return self.features(_channels_last(images.reshape(n * c, 3, h, w))).view(n, c, -1, h, w)
+        return self.features(channels_last(images.reshape(n * c, 3, h, w))).view(n, c, -1, h, w)
 
 
 class ImageDecoder(nn.Module):
@@ -190,7 +184,7 @@ class ImageDecoder(nn.Module):
     def forward(self, points: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         n, c, k, h, w = features.shape
         heat = self.heatmap(self.windows.to_image(points).reshape(n * c, k, 2))
-        drawn = self.convs[:-1](_channels_last(heat * features.reshape(n * c, k, h, w)))
+        drawn = self.convs[:-1](channels_last(heat * features.reshape(n * c, k, h, w)))
         # the sigmoid (convs[-1]) after leaving channels-last: the loss's gradient comes back in the default
         # layout, and an elementwise backward over two layouts was measured 4x slower than over one
         return self.convs[-1](drawn.contiguous()).view(n, c, 3, h, w)
