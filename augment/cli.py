@@ -72,7 +72,7 @@ def calibrate(
     left: Annotated[str, typer.Option(help="left camera")] = "left",
     right: Annotated[str, typer.Option(help="right camera")] = "right",
     frames: Annotated[int, typer.Option(help="frames sampled over the episodes")] = DEFAULT_SAMPLE_FRAMES,
-    max_vertical: Annotated[int, typer.Option(help="largest vertical offset searched [px]")] =
+    max_vertical: Annotated[int, typer.Option(help="largest vertical offset searched, in px")] =
         DEFAULT_MAX_VERTICAL_PX,
 ) -> None:
     """Find the columns the stereo cameras share (paper 001, Fig. 2) and store them in the manifest."""

@@ -122,8 +122,8 @@ def convert(src: Annotated[Path, typer.Argument(help="dataset dir, episode .h5, 
 @app.command()
 def segment(dataset: Annotated[Path | None, typer.Argument(help="a dataset directory (default: the one written "
                                                                 "last under ./data or $DPL_DATA)")] = None,
-            window: Annotated[int, typer.Option("--window", help="input window NX [frames]")] = 10,
-            target_window: Annotated[int | None, typer.Option(help="target window NY [frames] (default NX)")] = None,
+            window: Annotated[int, typer.Option("--window", help="input window NX, in frames")] = 10,
+            target_window: Annotated[int | None, typer.Option(help="target window NY, in frames (default NX)")] = None,
             stride: Annotated[int, typer.Option(help="frames between window starts")] = 1,
             target_offset: Annotated[int, typer.Option(help="frames the targets start after the inputs")] = 0,
             inputs: Annotated[str | None, typer.Option(help="input streams, comma-separated (default: "

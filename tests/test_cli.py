@@ -89,3 +89,25 @@ def test_a_plugin_command_is_listed_without_import_and_loaded_when_run(monkeypat
     cli.app.command()(cli.info)
     assert cli.main(["greet", "world"]) == 0
     assert loaded and "hello world" in capsys.readouterr().out
+
+
+def test_no_help_text_loses_a_bracketed_word_to_rich_markup():
+    """typer renders help through rich, which takes "[m]" or "[frames]" for a style tag and drops it."""
+    import typer
+    from rich.markup import render
+
+    from dpl_data.cli import PLUGIN_GROUP, _plugins, app
+
+    def texts(command, path: str):  # a command of typer's vendored click
+        yield path, command.help or ""
+        for param in command.params:
+            yield f"{path} {param.name}", getattr(param, "help", None) or ""
+        for name, sub in getattr(command, "commands", {}).items():
+            yield from texts(sub, f"{path} {name}")
+
+    commands = {"dpl": typer.main.get_command(app)}
+    commands |= {f"dpl {name}": typer.main.get_command(ep.load()) for name, ep in _plugins().items()}
+    assert len(commands) > 5, PLUGIN_GROUP  # the plug-ins were found
+    eaten = [(where, text) for path, command in commands.items() for where, text in texts(command, path)
+             if render(text).plain != text]
+    assert eaten == []

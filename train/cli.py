@@ -132,7 +132,8 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
             "--decode", help="pose distribution to value: mode (the paper's peak), mean, or fit (for a wide "
             "--sigma-bins)")] = "mode",
         shift: Annotated[float, typer.Option(
-            "--shift", help="ours: move each training episode along Y by up to this [m], poses and points")] = 0.0,
+            "--shift", help="ours: move each training episode along Y by up to this many metres, poses and "
+                            "points")] = 0.0,
         input_ratio: Annotated[float, typer.Option(
             "--input-ratio", help="ours, 1 in the paper: share of the true pose in each training input, "
                                   "the rest the model's own prediction")] = 1.0) -> None:

@@ -36,8 +36,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from train.layers import (FlatLSTM, HierarchicalLSTM, InverseSpatialSoftmax, SoftmaxTransform, SpatialSoftmax,
-                          channels_last)
+from train.layers import FlatLSTM, HierarchicalLSTM, InverseSpatialSoftmax, SoftmaxTransform, SpatialSoftmax
+from train.layers.channels_last import channels_last
 from train.layers.softmax_transform import DEFAULT_SIGMA_BINS
 
 POSE_DIMS = 3  # paper 000: hand y, z in the arm's plane and the gripper
