@@ -36,7 +36,7 @@ def main() -> None:
     offsets = sorted({s * float(o) for o in args.offsets_cm.split(",") for s in (1, -1)})
     for cm in offsets:
         played = blend_replay.shifted(poses, cm / 100)
-        results = [run_trial(scene, blend_replay.PoseReplay(f"{cm:+.0f} cm", played),
+        results = [run_trial(scene, blend_replay.PoseReplay(f"{cm:+.1f} cm", played),
                              TrialSpec("stack", args.position, seed=seed, command_hz=args.command_hz,
                                        camera_fps=args.command_hz))
                    for seed in range(args.trials)]
