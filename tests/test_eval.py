@@ -201,6 +201,7 @@ def test_doing_nothing_fails_every_handover_and_the_expert_succeeds(handover):
         for task in ("1", "2", "3"):
             result = run_trial(handover, controller, TrialSpec("handover", task, seed=7, command_hz=50))
             assert result.success is expected, (controller.name, task)
+            assert (result.failure == "") is expected
             if expected:
                 assert result.handover_distance_m < 0.10
                 assert result.arrival_lead_s is not None and abs(result.arrival_lead_s) < 1.0
@@ -233,11 +234,15 @@ def test_success_table_has_a_column_per_controller_and_condition_and_an_average_
     assert float(rows[0]["mean_task_time_s"]) == pytest.approx(np.mean([r.task_time_s for r in results[:2]]))
     assert [r["reached"] for r in rows] == ["2", "1", "0"]
     assert "at some check" not in table  # no trial lost its success: the section is left out
+    assert results[-1].failure.startswith("hand too far: ")  # doing nothing leaves the hand at home
+    assert "**Why the other trials failed (kind of failure, trials)**" in table
+    assert "| 1 |  |  | hand too far 1 |" in table
     results[0].success, results[0].task_time_s = False, None  # as if the expert had undone it before the end
     table = to_markdown(results)
     assert "| 1 | 50 (1/2) |  | 0 (0/1) |" in table
     assert "**Trials that met the criterion at some check, kept or lost by the end (k/n)**" in table
     assert "| 1 | 2/2 |  | 0/1 |" in table
+    assert "| 1 | no reason given 1 |  | hand too far 1 |" in table  # a result made without a scene's reason
 
 
 def _dpl(*args: str, cwd: Path) -> subprocess.CompletedProcess:

@@ -109,6 +109,7 @@ def test_expert_episode_at_speed_one_lasts_about_130_steps(scene: HandoverScene)
 def test_expert_hands_over_within_tolerance_with_the_baton_held(scene: HandoverScene, position: str) -> None:
     joints = run_expert(scene, position, seed=11)
     assert scene.success()
+    assert scene.failure() == ""
     assert scene.handover_distance() < HANDOVER_TOLERANCE_M
     assert np.abs(np.diff(joints, axis=0)).max() < 0.1  # smooth: under 5 rad/s at 50 Hz
     baton = scene.data.xpos[scene.model.body("baton").id]
@@ -120,6 +121,7 @@ def test_success_is_false_and_distance_unknown_before_the_palm_stops(scene: Hand
     assert scene.time < scene.handover_time()
     assert scene.handover_distance() is None
     assert not scene.success()
+    assert scene.failure() == "no handover yet: the palm has not stopped"
 
 
 def test_holding_still_fails_the_handover(scene: HandoverScene) -> None:
@@ -129,6 +131,8 @@ def test_holding_still_fails_the_handover(scene: HandoverScene) -> None:
         scene.advance(0.02)
     assert scene.handover_distance() > 0.3
     assert not scene.success()
+    assert scene.failure() == (f"hand too far: {100 * scene.handover_distance():.1f} cm from the palm "
+                               "when it stopped (limit 10)")
 
 
 def test_same_seed_and_commands_give_the_same_trajectory(scene: HandoverScene) -> None:

@@ -78,6 +78,7 @@ def test_reset_stands_three_nested_upright_cups_at_the_position(scene: StackScen
     assert abs(rims[0, 2]) < 0.001
     assert scene.max_tilt_deg() < 1.0
     assert not scene.success()
+    assert scene.failure().startswith("no base pair: the second-lowest rim 4.1 cm above the table")
 
 
 def test_observation_streams_have_episode_names_shapes_and_dtypes(scene: StackScene) -> None:
@@ -162,6 +163,7 @@ def test_a_pyramid_standing_free_is_a_success(scene: StackScene) -> None:
     build_pyramid_by_hand(scene)
     scene.advance(1.0)
     assert scene.success()
+    assert scene.failure() == ""
 
 
 def test_a_pyramid_with_a_cup_knocked_over_on_the_way_is_a_failure(scene: StackScene) -> None:
@@ -172,6 +174,7 @@ def test_a_pyramid_with_a_cup_knocked_over_on_the_way_is_a_failure(scene: StackS
     scene.advance(1.0)
     assert scene.max_tilt_deg() > 20
     assert not scene.success()
+    assert scene.failure() == "knocked over: a cup tipped 60 deg (limit 20)"
 
 
 def test_base_cups_too_far_apart_to_bridge_are_a_failure(scene: StackScene) -> None:
@@ -182,6 +185,20 @@ def test_base_cups_too_far_apart_to_bridge_are_a_failure(scene: StackScene) -> N
     place_cup(scene, bottom, (0.0, 0.1, 0.0003))
     scene.advance(0.5)
     assert not scene.success()
+    assert scene.failure().startswith("base cups spaced wrong: ")
+    assert scene.failure().endswith(" cm apart (7.0-10.5)")
+
+
+@pytest.mark.parametrize(("offset_m", "failure"), [
+    (0.015, ""), (0.020, "top cup off-centre: 2.0 cm from the base cups' middle (limit 1.8)")])
+def test_a_top_cup_resting_off_centre_fails_by_the_limit(scene: StackScene, offset_m: float, failure: str) -> None:
+    scene.reset("C", 0)
+    build_pyramid_by_hand(scene)
+    place_cup(scene, scene.cup_names[0], (0.0, -0.13 + offset_m, CUP_HEIGHT_M + 0.001))
+    mujoco.mj_forward(scene.model, scene.data)
+    scene.advance(1.0)
+    assert scene.failure() == failure
+    assert scene.success() == (failure == "")
 
 
 # --- perturbations ----------------------------------------------------------------------

@@ -64,6 +64,7 @@ def test_reset_hangs_the_towel_at_the_position(scene: TowelScene, label: str) ->
     assert edge[1] == pytest.approx(BAR_CENTRE_Y_M - POSITIONS_M[label], abs=0.015)  # bar runs to the robot's -y
     assert 0.85 < edge[2] < 0.93  # 24 cm of cloth below the clip rail at 1.15 m
     assert not scene.success()
+    assert scene.failure() == "nothing grasped: no cloth within 3.5 cm of the grasp point"
 
 
 def test_observation_streams_have_episode_names_shapes_and_dtypes(scene: TowelScene) -> None:
@@ -123,6 +124,7 @@ def test_expert_pinches_the_towel_and_lifts_it_clear_at_c(scene: TowelScene) -> 
     run_expert(scene, "C", 0, images=True)
     grasped = scene.grasped_vertices()
     assert scene.success()
+    assert scene.failure() == ""
     assert grasped.size >= 2
     rise = scene.towel_vertices()[grasped, 2] - scene._rest_vertices[grasped, 2]
     assert rise.mean() > LIFT_CLEAR_M
@@ -139,6 +141,7 @@ def test_reaching_and_lifting_with_open_fingers_is_no_success(scene: TowelScene)
         obs = scene.observe(images=False)
     assert obs["obs/ee_pos"][2] > scene._rest_vertices[:, 2].min() + 0.1  # the hand did rise past the edge
     assert not scene.success()
+    assert scene.failure().split(":")[0] in ("nothing grasped", "not pinched", "not lifted clear")
 
 
 def test_expert_follows_a_towel_moving_from_e_to_a(scene: TowelScene) -> None:

@@ -138,12 +138,18 @@ class HandoverScene(Scene):
                              f"or use a task: {', '.join(self.positions)}")
         return label, value
 
-    def success(self) -> bool:
-        """Whether the hand was within HANDOVER_TOLERANCE_M of the palm, baton held, when the palm stopped."""
+    def failure(self) -> str:
+        """Why it is no handover ("" when the hand was within HANDOVER_TOLERANCE_M of the palm, baton held,
+        when the palm stopped)."""
         if self._handover is None:
-            return False
+            return "no handover yet: the palm has not stopped"
         distance, held = self._handover
-        return held and distance <= HANDOVER_TOLERANCE_M
+        if not held:
+            return "baton lost: not in the gripper when the palm stopped"
+        if distance > HANDOVER_TOLERANCE_M:
+            return (f"hand too far: {100 * distance:.1f} cm from the palm when it stopped "
+                    f"(limit {100 * HANDOVER_TOLERANCE_M:.0f})")
+        return ""
 
     def expert(self) -> Expert:
         """The teacher for this trial; its variation comes from default_rng([seed, 1])."""

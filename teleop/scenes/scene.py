@@ -1,4 +1,4 @@
-"""The scene protocol every task shares: reset, command, advance, observe, success, expert.
+"""The scene protocol every task shares: reset, command, advance, observe, success (and why not), expert.
 
 Physics time belongs to the scene (its MJCF timestep); the command rate and the
 camera frame rate belong to the run: a caller alternates `command()` and
@@ -33,7 +33,7 @@ class Scene(Perturbations, ABC):
 
     Subclasses build the model, set the class attributes below and implement
     `_reset_state`, `_apply_command`, `_servo_targets`, `_observe_state`,
-    `success` and `expert`. Hook `_before_step(t)` drives kinematic objects (a
+    `failure` (success is its absence) and `expert`. Hook `_before_step(t)` drives kinematic objects (a
     moving hanger, a human arm) while `_step_hook_active()` says so; without
     it `advance` steps MuJoCo in one call. `_after_advance()` runs once per
     `advance` (checks that need no physics-step resolution).
@@ -159,9 +159,16 @@ class Scene(Perturbations, ABC):
                 obs[f"obs/images/{camera}"] = self.render(camera)
         return obs
 
-    @abstractmethod
     def success(self) -> bool:
         """Whether the task is done by the paper's criterion."""
+        return not self.failure()
+
+    @abstractmethod
+    def failure(self) -> str:
+        """Why the task is not done, as "what: figures (limit)" (the part before ":" names the kind); "" when done.
+
+        One method for both answers, so that the verdict and its reason cannot disagree.
+        """
 
     @abstractmethod
     def expert(self) -> Expert:

@@ -47,7 +47,7 @@ SETTLE_S = 0.4  # physics settled at reset before the first observation
 START_JITTER_M = 0.002  # human placement of the stack: +-2 mm along Y
 START_YAW_JITTER_RAD = math.radians(4.0)
 
-# Success thresholds (see StackScene.success).
+# Success thresholds (see StackScene.failure).
 TILT_KNOCKED_DEG = 20.0  # any cup tipped past this at any time: knocked over
 TILT_UPRIGHT_DEG = 10.0  # every cup this upright at the end
 RIM_ON_TABLE_M = 0.008  # a base cup's rim at most this above the table
@@ -70,7 +70,7 @@ class StackScene(Scene):
     is x = 0; analytic IK, unreachable targets are clamped to the reach),
     or `Command(joints=(shoulder, elbow, wrist))` [rad] (wins over ee_pos);
     `gripper` 0 open .. 1 closed. `obs/gripper` is the measured finger closure
-    (about 0.45 when holding a cup). Success: see `success`.
+    (about 0.45 when holding a cup). Success: see `failure`.
     """
 
     name = "stack"
@@ -167,35 +167,47 @@ class StackScene(Scene):
         if cos_tilt < self._min_cos_tilt:
             self._min_cos_tilt = cos_tilt
 
-    def success(self) -> bool:
-        """Pyramid standing after the robot let go, nothing knocked over.
+    def failure(self) -> str:
+        """Why the pyramid does not stand after the robot let go ("" when it does), the first check that fails.
 
         Thresholds: no cup ever tipped past 20 deg (checked after every advance);
-        at the end every cup upright within 10 deg and slower than 0.05 m/s; two
-        cups with rims within 8 mm of the table, centres 7.0-10.5 cm apart along
-        Y and within 2 cm in X; the third with its rim at least 8.5 cm high (on
-        the others), its centre within 1.8 cm of their midpoint in Y and X; no
-        finger touching a cup.
+        at the end every cup upright within 10 deg and slower than 0.05 m/s; no
+        finger touching a cup; two cups with rims within 8 mm of the table,
+        centres 7.0-10.5 cm apart along Y and within 2 cm in X; the third with
+        its rim at least 8.5 cm high (on the others), its centre within 1.8 cm
+        of their midpoint in Y and X.
         """
         if self.max_tilt_deg() > TILT_KNOCKED_DEG:
-            return False
-        if np.degrees(np.arccos(np.clip(self.data.xmat[self._cup_bodies, 8], -1, 1))).max() > TILT_UPRIGHT_DEG:
-            return False
-        speeds = [np.linalg.norm(self.data.qvel[adr:adr + 3]) for adr in self._cup_qvel]
-        if max(speeds) > AT_REST_MPS or self._fingers_touch_cup():
-            return False
+            return f"knocked over: a cup tipped {self.max_tilt_deg():.0f} deg (limit {TILT_KNOCKED_DEG:.0f})"
+        tilt = np.degrees(np.arccos(np.clip(self.data.xmat[self._cup_bodies, 8], -1, 1))).max()
+        if tilt > TILT_UPRIGHT_DEG:
+            return f"a cup leans: {tilt:.0f} deg at the end (limit {TILT_UPRIGHT_DEG:.0f})"
+        speed = max(np.linalg.norm(self.data.qvel[adr:adr + 3]) for adr in self._cup_qvel)
+        if speed > AT_REST_MPS:
+            return f"a cup moves: {speed:.2f} m/s at the end (limit {AT_REST_MPS:.2f})"
+        if self._fingers_touch_cup():
+            return "not let go: a finger touches a cup"
         rims = self.data.xpos[self._cup_bodies]
         order = np.argsort(rims[:, 2])
         left, right = sorted((rims[order[0]], rims[order[1]]), key=lambda p: p[1])
         top = rims[order[2]]
         if max(left[2], right[2]) > RIM_ON_TABLE_M:
-            return False
-        if not BASE_SPACING_M[0] <= right[1] - left[1] <= BASE_SPACING_M[1]:
-            return False
+            return (f"no base pair: the second-lowest rim {100 * max(left[2], right[2]):.1f} cm above the table "
+                    f"(limit {100 * RIM_ON_TABLE_M:.1f})")
+        spacing = right[1] - left[1]
+        if not BASE_SPACING_M[0] <= spacing <= BASE_SPACING_M[1]:
+            return (f"base cups spaced wrong: {100 * spacing:.1f} cm apart "
+                    f"({100 * BASE_SPACING_M[0]:.1f}-{100 * BASE_SPACING_M[1]:.1f})")
         if abs(right[0] - left[0]) > BASE_ALIGN_X_M:
-            return False
+            return (f"base cups not side by side: {100 * abs(right[0] - left[0]):.1f} cm apart in x "
+                    f"(limit {100 * BASE_ALIGN_X_M:.1f})")
+        if top[2] < TOP_RIM_MIN_M:
+            return f"top cup not on the others: its rim {100 * top[2]:.1f} cm high (at least {100 * TOP_RIM_MIN_M:.1f})"
         middle = (left + right) / 2
-        return bool(top[2] >= TOP_RIM_MIN_M and np.all(np.abs(top[:2] - middle[:2]) <= TOP_CENTRE_M))
+        off = float(np.abs(top[:2] - middle[:2]).max())
+        if off > TOP_CENTRE_M:
+            return f"top cup off-centre: {100 * off:.1f} cm from the base cups' middle (limit {100 * TOP_CENTRE_M:.1f})"
+        return ""
 
     def expert(self) -> Expert:
         from teleop.scenes.stack_expert import StackExpert

@@ -242,12 +242,18 @@ class TowelScene(Scene):
         s = min_jerk((t - start) / duration)  # a person pushing the hanger
         self.data.ctrl[self._hanger_act] = source + (target - source) * s
 
-    def success(self) -> bool:
+    def failure(self) -> str:
+        """Why the cloth is not pinched and lifted clear ("" when it is); see the module's "Success"."""
         grasped = self.grasped_vertices()
-        if grasped.size == 0 or not all(self.pad_touches_towel(pad) for pad in self._pads):
-            return False
-        rise = self.data.flexvert_xpos[grasped, 2] - self._rest_vertices[grasped, 2]
-        return bool(rise.mean() >= LIFT_CLEAR_M)
+        if grasped.size == 0:
+            return f"nothing grasped: no cloth within {100 * GRASP_RADIUS_M:.1f} cm of the grasp point"
+        touching = sum(self.pad_touches_towel(pad) for pad in self._pads)
+        if touching < len(self._pads):
+            return f"not pinched: {touching} of {len(self._pads)} finger pads touch the cloth"
+        rise = float((self.data.flexvert_xpos[grasped, 2] - self._rest_vertices[grasped, 2]).mean())
+        if rise < LIFT_CLEAR_M:
+            return f"not lifted clear: the grasped cloth rose {100 * rise:.1f} cm (at least {100 * LIFT_CLEAR_M:.1f})"
+        return ""
 
     def expert(self) -> Expert:
         from teleop.scenes.towel_expert import TowelExpert

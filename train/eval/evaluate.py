@@ -95,6 +95,7 @@ def _trial_record(r: TrialResult) -> dict:
     s = r.spec
     return {"position": s.position, "condition": s.condition, "seed": s.seed, "command_hz": s.command_hz,
             "camera_fps": s.camera_fps, "speed": s.speed, "controller": r.controller, "success": r.success,
+            "failure": r.failure,
             "task_time_s": r.task_time_s, "first_success_s": r.first_success_s, "duration_s": r.duration_s,
             "handover_distance_m": r.handover_distance_m, "arrival_lead_s": r.arrival_lead_s,
             "wall_s": round(r.wall_s, 3), "policy_s": round(r.policy_s, 3)}

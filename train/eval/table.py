@@ -6,7 +6,9 @@ per (controller, condition, command rate, position) holds all of them; the
 markdown shows success as "% (k/n)" and the mean task time of the successes.
 `reached` counts the trials whose criterion held at some check, kept or lost by
 the end (robomimic and LeRobot stop a rollout at its first success, so this is
-their success); the markdown lists it when some trial lost it.
+their success); the markdown lists it when some trial lost it. When a trial
+failed, the markdown also counts why, by the kind of the scene's `failure()`
+(the words before its ":"); trials.json keeps each trial's whole reason.
 A moving-object condition fixes its start, so its row is the direction (A→E).
 """
 
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -49,6 +52,12 @@ class Cell:
     def mean(self, values: Sequence[float | None]) -> float | None:
         kept = [v for v in values if v is not None and np.isfinite(v)]
         return float(np.mean(kept)) if kept else None
+
+    @property
+    def failures(self) -> str:
+        """The failed trials' kinds of failure with their counts, most common first ("" when none failed)."""
+        kinds = Counter(r.failure.split(":")[0] or "no reason given" for r in self.results if not r.success)
+        return ", ".join(f"{kind} {count}" for kind, count in kinds.most_common())
 
     @property
     def task_time_s(self) -> float | None:
@@ -108,6 +117,8 @@ def to_markdown(results: Sequence[TrialResult], title: str = "Success rate [%]")
     if any(c.reached > c.successes for c in all_cells):
         sections.append(("Trials that met the criterion at some check, kept or lost by the end (k/n)",
                          lambda c: f"{c.reached}/{len(c.results)}"))
+    if any(c.successes < len(c.results) for c in all_cells):
+        sections.append(("Why the other trials failed (kind of failure, trials)", lambda c: c.failures))
     if handover:
         sections += [("Mean hand-to-palm distance at the handover [cm]", lambda c: _fmt(c.distance_cm, 1)),
                      ("Mean arrival lead of the hand before (−) or after (+) the palm stops [s]",

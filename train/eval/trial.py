@@ -64,7 +64,8 @@ class TrialResult:
 
     task_time_s: None when it failed. first_success_s: the first check at which the scene's criterion held,
     even if it was lost later (None if it never held). For the handover: hand-to-palm distance at the handover
-    moment [m] and the arrival lead [s] (robot arrival minus palm stop; negative = early).
+    moment [m] and the arrival lead [s] (robot arrival minus palm stop; negative = early). failure: the
+    scene's reason at the end, "" for a success.
     """
 
     spec: TrialSpec
@@ -79,6 +80,7 @@ class TrialResult:
     wall_s: float = 0.0
     policy_s: float = 0.0
     first_success_s: float | None = None
+    failure: str = ""
     extras: dict = field(default_factory=dict)
 
 
@@ -145,10 +147,11 @@ def run_trial(scene: Scene, controller: TrialController, spec: TrialSpec) -> Tri
         ee.append(state["obs/ee_pos"].copy())
         if new_frame:
             checks.append((t + period, scene.success()))
-    success = scene.success()
+    failure = scene.failure()
+    success = not failure
     result = TrialResult(spec, controller.name, success, _task_time(checks, success), steps * period,
                          np.asarray(ee, dtype=np.float32), policy_s=policy_s,
-                         first_success_s=next((t for t, held in checks if held), None))
+                         first_success_s=next((t for t, held in checks if held), None), failure=failure)
     if spec.task == "handover":
         result.handover_distance_m = scene.handover_distance()
         result.arrival_lead_s = _arrival_lead(np.asarray(ee[1:]), scene, period)
