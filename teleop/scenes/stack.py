@@ -184,7 +184,7 @@ class StackScene(Scene):
             return f"a cup leans: {tilt:.0f} deg at the end (limit {TILT_UPRIGHT_DEG:.0f})"
         speed = max(np.linalg.norm(self.data.qvel[adr:adr + 3]) for adr in self._cup_qvel)
         if speed > AT_REST_MPS:
-            return f"a cup moves: {speed:.2f} m/s at the end (limit {AT_REST_MPS:.2f})"
+            return f"a cup moves: {speed:.3f} m/s at the end (limit {AT_REST_MPS:.3f})"  # 0.05 would hide the side
         if self._fingers_touch_cup():
             return "not let go: a finger touches a cup"
         rims = self.data.xpos[self._cup_bodies]
