@@ -177,8 +177,9 @@ class StackScene(Scene):
         its rim at least 8.5 cm high (on the others), its centre within 1.8 cm
         of their midpoint in Y and X.
         """
-        if self.max_tilt_deg() > TILT_KNOCKED_DEG:
-            return f"knocked over: a cup tipped {self.max_tilt_deg():.0f} deg (limit {TILT_KNOCKED_DEG:.0f})"
+        knocked = self.max_tilt_deg()
+        if knocked > TILT_KNOCKED_DEG:
+            return f"knocked over: a cup tipped {knocked:.0f} deg (limit {TILT_KNOCKED_DEG:.0f})"
         tilt = np.degrees(np.arccos(np.clip(self.data.xmat[self._cup_bodies, 8], -1, 1))).max()
         if tilt > TILT_UPRIGHT_DEG:
             return f"a cup leans: {tilt:.0f} deg at the end (limit {TILT_UPRIGHT_DEG:.0f})"
@@ -191,15 +192,17 @@ class StackScene(Scene):
         order = np.argsort(rims[:, 2])
         left, right = sorted((rims[order[0]], rims[order[1]]), key=lambda p: p[1])
         top = rims[order[2]]
-        if max(left[2], right[2]) > RIM_ON_TABLE_M:
-            return (f"no base pair: the second-lowest rim {100 * max(left[2], right[2]):.1f} cm above the table "
+        base_rim = max(left[2], right[2])
+        if base_rim > RIM_ON_TABLE_M:
+            return (f"no base pair: the second-lowest rim {100 * base_rim:.1f} cm above the table "
                     f"(limit {100 * RIM_ON_TABLE_M:.1f})")
         spacing = right[1] - left[1]
         if not BASE_SPACING_M[0] <= spacing <= BASE_SPACING_M[1]:
             return (f"base cups spaced wrong: {100 * spacing:.1f} cm apart "
                     f"({100 * BASE_SPACING_M[0]:.1f}-{100 * BASE_SPACING_M[1]:.1f})")
-        if abs(right[0] - left[0]) > BASE_ALIGN_X_M:
-            return (f"base cups not side by side: {100 * abs(right[0] - left[0]):.1f} cm apart in x "
+        apart_x = abs(right[0] - left[0])
+        if apart_x > BASE_ALIGN_X_M:
+            return (f"base cups not side by side: {100 * apart_x:.1f} cm apart in x "
                     f"(limit {100 * BASE_ALIGN_X_M:.1f})")
         if top[2] < TOP_RIM_MIN_M:
             return f"top cup not on the others: its rim {100 * top[2]:.1f} cm high (at least {100 * TOP_RIM_MIN_M:.1f})"
