@@ -235,10 +235,18 @@ def test_the_shift_moves_poses_and_targets_along_y_and_the_points_x_by_the_camer
 
     def spy(images, poses, point_noise=None):
         seen["poses"], seen["noise"] = poses, point_noise
-        return original(images, poses, point_noise)
+        seen["outputs"] = original(images, poses, point_noise)
+        return seen["outputs"]
 
     network.forward = spy
-    spec.losses(network, batch, config, 7)
+    points_loss = spec.losses(network, batch, config, 7)["points"]
+    encoded, decoded, _ = seen["outputs"]
+    mask = batch["mask"]
+    for target, moves in ((encoded[:, 1:] + seen["noise"], True), (encoded[:, 1:], False)):
+        # the points the LSTM must predict are the moved scene's: compared with the unmoved ones it would
+        # have to undo a shift it cannot see
+        error = ((((decoded - target) ** 2).mean(-1) * mask).sum(1) / mask.sum(1))
+        assert torch.allclose(error, points_loss, rtol=1e-5) == moves
     span = float(high - low)
     clean_y = (batch["poses"][..., 0] - low) / span
     on_inputs, _ = _shift_profile(batch, config.horizon)

@@ -242,16 +242,20 @@ def reconstruction_target(images: torch.Tensor, size: tuple[int, int]) -> torch.
 
 
 def qdm_losses(network: QDMRNN, outputs: tuple[torch.Tensor, ...], targets: torch.Tensor,
-               mask: torch.Tensor, images: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+               mask: torch.Tensor, images: torch.Tensor | None = None,
+               point_shift: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """Per-sequence losses (B,) of `outputs = network(images, poses)`: targets (B, S, T, 3) normalized, mask (B, S).
 
     Means are over the valid steps of each sequence (mask 1), so padding costs nothing.
     `images` (the network's input frames) are needed only for the reconstruction (image_weight > 0).
+    `point_shift` (B, 1, 2K), if given, moves the encoded points that the decoded ones are compared with
+    (the scene moved along Y: qdm_spec's shift); the reconstruction draws the frames from the unmoved ones.
     """
     config = network.config
     encoded, decoded, pose_out = outputs
     steps = mask.sum(1).clamp_min(1)
-    point_error = ((decoded - encoded[:, 1:]) ** 2).mean(-1)  # (B, S); both sides get gradients (paper 000)
+    point_target = encoded[:, 1:] if point_shift is None else encoded[:, 1:] + point_shift
+    point_error = ((decoded - point_target) ** 2).mean(-1)  # (B, S); both sides get gradients (paper 000)
     point_loss = (point_error * mask).sum(1) / steps
     if config.softmax:
         target_dist = network.transform.encode(targets)  # (B, S, T, 3, N)

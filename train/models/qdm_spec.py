@@ -9,8 +9,8 @@ bins cover every pose the robot met.
 `shift_m` (ours, off by default) moves each training episode along Y, as if the
 whole scene had been moved: y of the input and target poses by one draw from
 U(-shift_m, shift_m) per episode, kept inside the normalization's range, and
-the x of the attention points the LSTM reads by `shift_point_x_per_m` times as
-much. Home stays where it is: the poses' shift ramps in until the hand is over
+the x of the attention points the LSTM reads, and of those it must predict, by
+`shift_point_x_per_m` times as much. Home stays where it is: the poses' shift ramps in until the hand is over
 the first grasp and out after it leaves the last one (`_shift_profile`). The
 stack's motion at every position is the same motion moved along Y (a trained
 motion moved 10 cm stacks at B and D: docs/results/qdm/attempt-4), and so is
@@ -163,7 +163,7 @@ def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int 
         images = (images + noise.to(images.device)).clamp(0, 1)
     if noise_seed is not None and config.pose_noise > 0:
         poses = poses + sample_noise(batch, noise_seed + 1, tuple(poses.shape[1:]), config.pose_noise).to(poses.device)
-    point_noise = None
+    point_noise = moved = None
     if noise_seed is not None and config.point_noise > 0:
         shape = (1, 2 * config.points)  # one offset per episode: the LSTM cannot average it away over steps
         point_noise = sample_noise(batch, noise_seed + 2, shape, config.point_noise).to(poses.device)
@@ -176,7 +176,8 @@ def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int 
         moved[..., 0::2] = (config.shift_point_x_per_m * dy)[:, None, None]  # x of every point: (x, y) pairs
         point_noise = moved if point_noise is None else point_noise + moved
     outputs = network(images, poses, point_noise)  # through the DDP wrapper when there is one: it syncs the gradients
-    return qdm_losses(module, outputs, targets, batch["mask"], clean)  # reconstruct the frames without noise
+    # the scene moved, so the next frame's points the LSTM must predict moved too (noise is not a move)
+    return qdm_losses(module, outputs, targets, batch["mask"], clean, point_shift=moved)  # frames without noise
 
 
 class QDMPolicy:
