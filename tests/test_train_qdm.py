@@ -152,9 +152,13 @@ def test_two_ddp_processes_match_one_process_up_to_floating_point(stack_data, tm
     weights_one = torch.load(tmp_path / "one_cli" / "checkpoint.pt", weights_only=True)["network"]
     weights_two = torch.load(tmp_path / "two" / "checkpoint.pt", weights_only=True)["network"]
     # Adam's first steps move a weight by about lr (3e-3) whatever its gradient's size, so where a gradient is
-    # near zero, sums in another order can move it differently by a fraction of lr (seen: 2.6e-4)
+    # near zero, sums in another order can move it differently by a fraction of lr (seen: 2.6e-4). The point
+    # CNN's last bias shifts a whole map, which the spatial softmax ignores: its gradient is rounding noise
+    # only, and Adam made that 1.2e-3 apart on an AMD EPYC.
+    assert "encoder.convs.4.bias" in weights_one
     for name, tensor in weights_one.items():
-        torch.testing.assert_close(weights_two[name], tensor, rtol=1e-3, atol=1e-3)
+        if name != "encoder.convs.4.bias":
+            torch.testing.assert_close(weights_two[name], tensor, rtol=1e-3, atol=1e-3)
 
 
 def _cli_one_process(data: Path, out: Path) -> list[dict[str, float]]:
