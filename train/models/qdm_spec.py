@@ -10,8 +10,9 @@ bins cover every pose the robot met.
 whole scene had been moved: y of the input and target poses by one draw from
 U(-shift_m, shift_m) per episode, kept inside the normalization's range, and
 the x of the attention points the LSTM reads, and of those it must predict, by
-`shift_point_x_per_m` times as much. Home stays where it is: the poses' shift ramps in until the hand is over
-the first grasp and out after it leaves the last one (`_shift_profile`). The
+`shift_point_x_per_m` times as much. Home stays where it is: the poses' shift
+ramps in until the hand is over the first grasp and out after it leaves the
+last one (`_shift_profile`). The
 stack's motion at every position is the same motion moved along Y (a trained
 motion moved 10 cm stacks at B and D: docs/results/qdm/attempt-4), and so is
 what the camera sees: the encoder's cup points of a trained qdm lie at x =
