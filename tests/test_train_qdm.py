@@ -222,7 +222,7 @@ def test_point_noise_reaches_what_the_lstm_reads_and_not_the_points_the_losses_c
 
 def test_the_shift_moves_poses_and_targets_along_y_and_the_points_x_by_the_cameras_ratio(stack_data):
     from dpl_data.dataset import Dataset
-    from train.models.qdm_spec import _shift, _shift_profile
+    from train.models.qdm_spec import _cup_points, _shift, _shift_profile
 
     spec, config = model_spec("qdm"), QDMConfig(**SMALL, shift_m=0.1)
     samples = spec.load_samples(Dataset(stack_data), config, "train")
@@ -258,9 +258,32 @@ def test_the_shift_moves_poses_and_targets_along_y_and_the_points_x_by_the_camer
     assert bool((on_inputs[:, 0] == 0).all())  # the start at home does not move
     assert float(on_inputs.max()) > 0.5 and bool((on_inputs >= 0).all() and (on_inputs <= 1).all())
     assert torch.equal(seen["noise"][..., 1::2], torch.zeros_like(seen["noise"][..., 1::2]))  # y of the points
-    assert torch.allclose(seen["noise"][:, 0, 0::2], (1.21 * dy)[:, None].expand(-1, config.points))
+    share = seen["noise"][:, 0, 0::2] / (1.21 * dy)[:, None]  # each point's share of the stack's move
+    assert torch.allclose(share, share[:1].expand_as(share), atol=1e-5)  # one share per point, any episode
+    assert bool((share >= -1e-6).all() and (share <= 1 + 1e-6).all())
+    assert torch.allclose(share[0], _cup_points(network.encoder, batch, config.points, 1.21), atol=1e-5)
     spec.losses(network, batch, config, None)
     assert seen["noise"] is None  # nothing moves in evaluation
+
+
+def test_the_shift_moves_only_the_points_that_follow_the_cups_from_position_to_position():
+    from train.models.qdm_spec import _cup_points
+
+    class Encoder(torch.nn.Module):  # frame k (its pixels' value) shows the stack at y[k]
+        def forward(self, frames):
+            at = y[(frames[:, 0, 0, 0] * 255).round().long()]
+            x = torch.stack([0.587 + 1.21 * at,  # on the cups
+                             torch.full_like(at, 0.5),  # on the table
+                             0.3 + 0.605 * at,  # half-way: gets half the move
+                             0.7 - 0.3 * at], -1)  # against the stack (a cup hides it): not moved
+            return torch.stack([x, torch.full_like(x, 0.4)], -1)  # (E, K, 2)
+
+    y = torch.tensor([-0.2, 0.0, 0.2])
+    frames = torch.arange(3, dtype=torch.uint8)[:, None, None, None].expand(3, 4, 5, 3)
+    batch = {"reference_images": frames, "reference_y": y}
+    assert torch.allclose(_cup_points(Encoder(), batch, 4, 1.21), torch.tensor([1.0, 0.0, 0.5, 0.0]), atol=1e-5)
+    one_place = {"reference_images": frames, "reference_y": torch.full((3,), 0.1)}  # cannot tell: all move
+    assert torch.equal(_cup_points(Encoder(), one_place, 4, 1.21), torch.ones(4))
 
 
 def test_the_shift_leaves_home_where_it_is_and_ramps_over_the_legs_from_and_to_it():

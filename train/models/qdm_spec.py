@@ -7,10 +7,12 @@ training data's range widened by a margin, so that the softmax transformation's
 bins cover every pose the robot met.
 
 `shift_m` (ours, off by default) moves each training episode along Y, as if the
-whole scene had been moved: y of the input and target poses by one draw from
+stack had stood elsewhere: y of the input and target poses by one draw from
 U(-shift_m, shift_m) per episode, kept inside the normalization's range, and
 the x of the attention points the LSTM reads, and of those it must predict, by
-`shift_point_x_per_m` times as much. Home stays where it is: the poses' shift
+`shift_point_x_per_m` times as much, only for the points that follow the cups
+(`_cup_points`): those on the table or the robot stay, as they do at B and D.
+Home stays where it is: the poses' shift
 ramps in until the hand is over the first grasp and out after it leaves the
 last one (`_shift_profile`). The stack's motion at every position is the same
 motion moved along Y (a trained motion moved 10 cm stacks at B and D:
@@ -58,8 +60,20 @@ def load_samples(dataset: Dataset, config: QDMConfig, split: str) -> list[Sample
                 continue  # too short for one step of T
             images = np.asarray(episode.frames(config.camera)[()])
             pose = pose_of(episode["obs/ee_pos"], episode["obs/gripper"])
-        samples.append({"index": index, "file": entry["file"], "images": images, "pose": pose})
+        samples.append({"index": index, "file": entry["file"], "images": images, "pose": pose,
+                        "position_value": entry.get("position_value")})
+    reference = _reference(samples)
+    for sample in samples:
+        sample["reference"] = reference  # one object shared by every sample
     return samples
+
+
+def _reference(samples: list[Sample]) -> dict[str, np.ndarray]:
+    """The first frame and the stack's recorded Y [m] (the manifest's position_value) of every sample that has
+    one: the shift reads from them which attention points follow the cups (`_cup_points`)."""
+    placed = [s for s in samples if s["position_value"] is not None]
+    frames = np.stack([s["images"][0] for s in placed]) if placed else np.zeros((0, 1, 1, 3), np.uint8)
+    return {"frames": frames, "y": np.array([float(s["position_value"]) for s in placed], np.float32)}
 
 
 def fit_normalization(samples: list[Sample], config: QDMConfig) -> dict[str, Any]:
@@ -102,8 +116,10 @@ def collate(samples: list[Sample], config: QDMConfig) -> Batch:
         n = len(pose)
         images[b, : n + 1] = torch.from_numpy(frames)
         poses[b, :n], targets[b, :n], mask[b, :n] = torch.from_numpy(pose), torch.from_numpy(target), 1.0
+    reference = samples[0]["reference"]
     return {"images": images, "poses": poses, "targets": targets, "mask": mask,
-            "index": torch.tensor([s["index"] for s in samples])}
+            "index": torch.tensor([s["index"] for s in samples]),
+            "reference_images": torch.from_numpy(reference["frames"]), "reference_y": torch.from_numpy(reference["y"])}
 
 
 def _shift(batch: Batch, seed: int, shift_m: float, low: torch.Tensor, high: torch.Tensor) -> torch.Tensor:
@@ -117,6 +133,29 @@ def _shift(batch: Batch, seed: int, shift_m: float, low: torch.Tensor, high: tor
     lowest = torch.clamp(low - y_min, max=0.0).clamp(min=-shift_m)
     highest = torch.clamp(high - y_max, min=0.0).clamp(max=shift_m)
     return lowest + draws.to(y.device) * (highest - lowest)
+
+
+SPREAD_M = 0.01  # recorded positions spread less than this along Y cannot tell which points follow the cups
+
+
+def _cup_points(encoder: nn.Module, batch: Batch, points: int, x_per_m: float) -> torch.Tensor:
+    """(K,) in [0, 1]: how far each attention point's x follows the stack, as a share of `x_per_m`.
+
+    The least-squares slope of each point's x in the recorded first frames over their stack's Y: a point on
+    the cups moves x_per_m per metre and gets 1, one on the table, the robot or the wall stays and gets 0.
+    A shifted episode moves only the first, as the camera would see the stack moved and nothing else; with
+    every point moved, the LSTM could read the shift from the points that never move at B or D. With the
+    recorded positions less than SPREAD_M apart it cannot tell, and every point moves.
+    """
+    y = batch["reference_y"].to(torch.float32)
+    if len(y) < 2 or float(y.max() - y.min()) < SPREAD_M:
+        return torch.ones(points, device=y.device)
+    frames = batch["reference_images"].permute(0, 3, 1, 2).float() / 255.0
+    with torch.no_grad():
+        x = encoder(frames)[..., 0]  # (E, K)
+    dy = y - y.mean()
+    slope = ((x - x.mean(0)) * dy[:, None]).sum(0) / (dy ** 2).sum()
+    return (slope / x_per_m).clamp(0.0, 1.0)
 
 
 ARRIVED_M = 0.005  # the hand is over a grasp within this along Y
@@ -174,7 +213,8 @@ def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int 
         poses[..., 0] += (dy / span[0])[:, None] * on_inputs
         targets[..., 0] += (dy / span[0])[:, None, None] * on_targets
         moved = torch.zeros(len(dy), 1, 2 * config.points, device=poses.device)
-        moved[..., 0::2] = (config.shift_point_x_per_m * dy)[:, None, None]  # x of every point: (x, y) pairs
+        follows = _cup_points(module.encoder, batch, config.points, config.shift_point_x_per_m)  # (K,)
+        moved[..., 0::2] = (config.shift_point_x_per_m * dy)[:, None, None] * follows  # x of (x, y) pairs
         point_noise = moved if point_noise is None else point_noise + moved
     outputs = network(images, poses, point_noise)  # through the DDP wrapper when there is one: it syncs the gradients
     # the scene moved, so the next frame's points the LSTM must predict moved too (noise is not a move)
