@@ -12,11 +12,10 @@ U(-shift_m, shift_m) per episode, kept inside the normalization's range, and
 the x of the attention points the LSTM reads, and of those it must predict, by
 `shift_point_x_per_m` times as much, only for the points that follow the cups
 (`_cup_points`): those on the table or the robot stay, as they do at B and D.
-Home stays where it is: the poses' shift
-ramps in until the hand is over the first grasp and out after it leaves the
-last one (`_shift_profile`). The stack's motion at every position is the same
-motion moved along Y (a trained motion moved 10 cm stacks at B and D:
-docs/results/qdm/attempt-4), and so is
+Home stays where it is: the poses' shift ramps in until the hand is over the
+first grasp and out after it leaves the last one (`_shift_profile`). The
+stack's motion at every position is the same motion moved along Y (a trained
+motion moved 10 cm stacks at B and D: docs/results/qdm/attempt-4), and so is
 what the camera sees: the encoder's cup points of a trained qdm lie at x =
 0.345, 0.466, 0.586, 0.707, 0.828 at A..E, 1.21 per metre. A model trained so
 has seen the cups between A and C with a motion between them (as a fine-tune
