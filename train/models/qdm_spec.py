@@ -50,7 +50,7 @@ def pose_of(ee_pos: np.ndarray, gripper: np.ndarray) -> np.ndarray:
 
 
 def load_samples(dataset: Dataset, config: QDMConfig, split: str) -> list[Sample]:
-    samples = []
+    samples, first_frames, stack_y = [], [], []
     for index, entry in enumerate(dataset.episodes):
         if entry.get("split", "train") != split:
             continue
@@ -59,20 +59,16 @@ def load_samples(dataset: Dataset, config: QDMConfig, split: str) -> list[Sample
                 continue  # too short for one step of T
             images = np.asarray(episode.frames(config.camera)[()])
             pose = pose_of(episode["obs/ee_pos"], episode["obs/gripper"])
-        samples.append({"index": index, "file": entry["file"], "images": images, "pose": pose,
-                        "position_value": entry.get("position_value")})
-    reference = _reference(samples)
+        samples.append({"index": index, "file": entry["file"], "images": images, "pose": pose})
+        if entry.get("position_value") is not None:  # the stack's recorded Y [m]
+            first_frames.append(images[0])
+            stack_y.append(float(entry["position_value"]))
+    # the first frames and stack Y of the split: the shift reads from them which points follow the cups
+    reference = {"frames": np.stack(first_frames) if first_frames else np.zeros((0, 1, 1, 3), np.uint8),
+                 "y": np.array(stack_y, np.float32)}
     for sample in samples:
-        sample["reference"] = reference  # one object shared by every sample
+        sample["reference"] = reference  # one object shared by every sample (`_cup_points`)
     return samples
-
-
-def _reference(samples: list[Sample]) -> dict[str, np.ndarray]:
-    """The first frame and the stack's recorded Y [m] (the manifest's position_value) of every sample that has
-    one: the shift reads from them which attention points follow the cups (`_cup_points`)."""
-    placed = [s for s in samples if s["position_value"] is not None]
-    frames = np.stack([s["images"][0] for s in placed]) if placed else np.zeros((0, 1, 1, 3), np.uint8)
-    return {"frames": frames, "y": np.array([float(s["position_value"]) for s in placed], np.float32)}
 
 
 def fit_normalization(samples: list[Sample], config: QDMConfig) -> dict[str, Any]:
