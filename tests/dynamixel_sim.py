@@ -85,6 +85,8 @@ class SimulatedDynamixelBus:
         self.instructions: Counter[int] = Counter()
         self.bad_crc = 0
         self.mute = False  # True: the bus goes silent (unplugged arm)
+        self.pings: Counter[int] = Counter()  # {id: pings addressed to it}
+        self.missed_pings: Counter[int] = Counter()  # {id: n}: that motor leaves its next n pings unanswered
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, daemon=True)
         self._thread.start()
@@ -133,6 +135,11 @@ class SimulatedDynamixelBus:
         with self._lock:
             if instruction == PING:
                 targets = sorted(self.tables) if motor == BROADCAST_ID else [motor] if motor in self.tables else []
+                self.pings.update(targets)
+                missed = [m for m in targets if self.missed_pings[m] > 0]
+                for m in missed:
+                    self.missed_pings[m] -= 1
+                targets = [m for m in targets if m not in missed]
                 replies = [status_packet(m, self.tables[m][0:2] + bytes([FIRMWARE])) for m in targets]
             elif instruction == READ and motor in self.tables:
                 address, length = struct.unpack_from("<HH", params)

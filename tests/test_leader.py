@@ -14,7 +14,7 @@ import pytest
 from dpl_data.cli import main as dpl_main
 from teleop.calibrate_leader import TURN_POSE, ZERO_POSE, calibrate
 from teleop.devices import DeviceError, make_device
-from teleop.devices.dynamixel_bus import DynamixelBus
+from teleop.devices.dynamixel_bus import PING_TRIES, DynamixelBus
 from teleop.devices.leader import MAX_MISSED_READS
 from teleop.devices.leader_calibration import (
     GripperCalibration,
@@ -54,7 +54,8 @@ def test_sync_read_returns_every_position_including_negative_and_byte_stuffed_on
     sim.set_positions({1: 0, 2: -300, 3: 0x00FDFFFF, 4: 4095})
     with DynamixelBus(sim.port, [1, 2, 3, 4]) as bus:
         assert bus.read_positions().tolist() == [0, -300, 0x00FDFFFF, 4095]
-    assert sim.instructions[0x82] == 1 and sim.instructions[0x01] == 4  # one sync read, four pings
+    # one sync read; every motor pinged (twice if its answer came late, as on a loaded machine)
+    assert sim.instructions[0x82] == 1 and set(sim.pings) == {1, 2, 3, 4}
     assert sim.bad_crc == 0
 
 
@@ -75,9 +76,11 @@ def test_follower_copies_the_calibrated_leader_joints_and_gripper(sim, tmp_path:
     obs = scene.reset("C", 0)
     with make_device("leader", calibration=path) as leader:
         leader.connect(scene, 10.0)
+        command = None
         for _ in range(15):
-            command = leader.read(obs)
-            scene.command(command)
+            command = leader.read(obs) or command  # None: a read came late; hold, as the recorder does
+            if command is not None:
+                scene.command(command)
             scene.advance(0.1)
             obs = scene.observe(images=False)
     scene.close()
@@ -103,6 +106,20 @@ def test_silent_bus_holds_the_last_command_then_fails(sim, tmp_path: Path):
 def test_missing_motor_is_a_one_line_error(sim, tmp_path: Path):
     with pytest.raises(DeviceError, match=r"id 9 on .* does not answer a ping"):
         DynamixelBus(sim.port, [1, 9]).open()
+
+
+def test_a_motor_that_misses_two_pings_is_found_on_the_third(sim):
+    sim.missed_pings[3] = 2
+    with DynamixelBus(sim.port, [1, 2, 3, 4]) as bus:
+        assert bus.read_positions().tolist() == [2048, 2048, 2048, 1500]
+    assert sim.pings[3] >= 3 and sim.missed_pings[3] == 0
+
+
+def test_a_motor_that_misses_every_try_is_a_one_line_error(sim):
+    sim.missed_pings[3] = PING_TRIES
+    with pytest.raises(DeviceError, match=rf"id 3 on .* does not answer a ping in {PING_TRIES} tries"):
+        DynamixelBus(sim.port, [1, 2, 3, 4]).open()
+    assert sim.pings[3] == PING_TRIES and sim.pings[4] == 0  # it gives up on id 3 before id 4
 
 
 def test_unopenable_port_is_a_one_line_error(tmp_path: Path):

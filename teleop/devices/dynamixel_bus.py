@@ -19,6 +19,7 @@ LEN_PRESENT_POSITION = 4
 TICKS_PER_TURN = 4096
 DEFAULT_BAUDRATE = 1_000_000
 PROTOCOL = 2.0
+PING_TRIES = 3  # a motor just powered up, or a noisy cable, can miss one status packet
 
 
 def _signed32(value: int) -> int:
@@ -37,7 +38,7 @@ class DynamixelBus:
         self._sync_read = None
 
     def open(self) -> None:
-        """Open the port, check that every motor answers a ping, switch torque off."""
+        """Open the port, check that every motor answers a ping (up to PING_TRIES each), switch torque off."""
         from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, PacketHandler, PortHandler
 
         self._port = PortHandler(self.port_name)
@@ -51,11 +52,15 @@ class DynamixelBus:
             self.close()
             raise DeviceError(f"cannot open Dynamixel port {self.port_name} at {self.baudrate} bit/s")
         for motor in self.ids:
-            _, result, _ = self._packets.ping(self._port, motor)
+            for _ in range(PING_TRIES):
+                _, result, _ = self._packets.ping(self._port, motor)
+                if result == COMM_SUCCESS:
+                    break
             if result != COMM_SUCCESS:
                 self.close()
-                raise DeviceError(f"Dynamixel id {motor} on {self.port_name} does not answer a ping "
-                                  f"({self._packets.getTxRxResult(result)}); check power, id and baud rate")
+                raise DeviceError(f"Dynamixel id {motor} on {self.port_name} does not answer a ping in "
+                                  f"{PING_TRIES} tries ({self._packets.getTxRxResult(result)}); "
+                                  "check power, id and baud rate")
         for motor in self.ids:
             self._packets.write1ByteTxRx(self._port, motor, ADDR_TORQUE_ENABLE, 0)
         self._sync_read = GroupSyncRead(self._port, self._packets, ADDR_PRESENT_POSITION, LEN_PRESENT_POSITION)
