@@ -100,7 +100,7 @@ def test_dpl_eval_weights_last_drives_with_the_checkpoint_and_refuses_other_name
     done = subprocess.run([sys.executable, "-m", "dpl_data.cli", "eval", str(blind_last), "--weights", "newest",
                            "--out", str(tmp_path / "eval")], capture_output=True, text=True)
     assert done.returncode == 2 and done.stderr.strip().splitlines() == [
-        "dpl: error: --weights must be best or last, got 'newest'"]
+        "dpl: error: --weights must be best, last or ema, got 'newest'"]
     assert not (tmp_path / "eval").exists()
 
 

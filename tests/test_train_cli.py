@@ -110,3 +110,24 @@ def test_asking_for_cuda_without_a_gpu_is_one_line(capsys, lstm_run, tmp_path):
     data, _ = lstm_run
     _one_line_error(capsys, ["train", "lstm", "--data", str(data), "--out", str(tmp_path / "r"), "--device", "cuda"],
                     "no CUDA device")
+
+
+def test_an_ema_decay_outside_0_to_1_is_one_line_and_writes_nothing(capsys, lstm_run, tmp_path):
+    data, _ = lstm_run
+    _one_line_error(capsys, ["train", "lstm", "--data", str(data), "--out", str(tmp_path / "r"), "--ema", "1.5"],
+                    "--ema must be in [0, 1)", "got 1.5")
+    assert not (tmp_path / "r").exists()
+
+
+def test_resuming_with_another_ema_decay_is_refused_and_evaluating_ema_needs_one(capsys, lstm_run, tmp_path):
+    data, plain = lstm_run
+    run = tmp_path / "ema"
+    assert main(["train", "lstm", "--data", str(data), "--out", str(run), "--epochs", "1", "--ema", "0.99"]) == 0
+    assert (run / "ema.pt").is_file()
+    before = tree_hashes(run)
+    _one_line_error(capsys, ["train", "lstm", "--data", str(data), "--out", str(run), "--resume", "--epochs", "2",
+                             "--ema", "0.9"], "trained with --ema 0.99", "not 0.9")
+    assert tree_hashes(run) == before
+    _one_line_error(capsys, ["eval", str(plain), "--weights", "ema", "--trials", "1", "--out", str(tmp_path / "ev")],
+                    "no ema.pt", "without --ema")
+    assert not (tmp_path / "ev").exists()

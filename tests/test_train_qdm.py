@@ -28,10 +28,11 @@ def stack_data(tmp_path_factory) -> Path:
     return root
 
 
-def _train(data: Path, out: Path, epochs: int, resume: bool = False, **config) -> list[dict[str, float]]:
+def _train(data: Path, out: Path, epochs: int, resume: bool = False, ema: float = 0.0, every: int = 2,
+           **config) -> list[dict[str, float]]:
     spec = model_spec("qdm")
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=2, learning_rate=3e-3, seed=1,
-                           checkpoint_every=2, device="cpu", resume=resume)
+                           checkpoint_every=every, device="cpu", resume=resume, ema=ema)
     return train(spec, QDMConfig(**{**SMALL, **config}), options).rows
 
 
@@ -61,6 +62,32 @@ def test_resume_continues_exactly_the_loss_curve_of_an_uninterrupted_run(stack_d
     assert _losses(resumed) == _losses(straight)
     with (tmp_path / "split" / "metrics.csv").open() as handle:
         assert [int(r["epoch"]) for r in csv.DictReader(handle)] == [1, 2, 3, 4]
+
+
+def test_ema_is_the_moving_average_of_the_weights_after_each_step_and_resume_continues_it(stack_data, tmp_path):
+    from train.run_dir import load_checkpoint
+
+    decay = 0.6  # one Adam step per epoch: two training episodes in a batch of 2
+    _train(stack_data, tmp_path / "straight", epochs=3, ema=decay, every=1)
+    weights = []
+    for epoch in (1, 2, 3):  # the same run one epoch at a time, reading each step's weights
+        _train(stack_data, tmp_path / "split", epochs=epoch, resume=epoch > 1, ema=decay, every=1)
+        weights.append(load_checkpoint(tmp_path / "split" / "checkpoint.pt", "qdm")["network"])
+    expected = {}
+    for name, first in weights[0].items():  # the average starts at the first step's weights
+        if first.is_floating_point():
+            expected[name] = decay * (decay * first + (1 - decay) * weights[1][name]) + (1 - decay) * weights[2][name]
+    for run in ("straight", "split"):
+        ema = load_checkpoint(tmp_path / run / "ema.pt", "qdm")
+        assert ema["epoch"] == 3
+        for name, value in expected.items():
+            assert torch.allclose(ema["network"][name], value, atol=1e-6), (run, name)
+    moved = [n for n in expected if not torch.allclose(expected[n], weights[2][n], atol=1e-6)]
+    assert len(moved) > len(expected) // 2  # the average is not the last weights
+    _train(stack_data, tmp_path / "plain", epochs=3, every=1)  # the average leaves training as it was
+    assert not (tmp_path / "plain" / "ema.pt").exists()
+    plain = load_checkpoint(tmp_path / "plain" / "checkpoint.pt", "qdm")["network"]
+    assert all(torch.equal(plain[n], weights[2][n]) for n in plain)
 
 
 def test_the_opt_in_reconstruction_decodes_half_size_grey_frames_and_its_loss_falls(stack_data, tmp_path):

@@ -17,13 +17,14 @@ import numpy as np
 from train.errors import RunError
 from train.models import model_spec
 from train.models.spec import Policy
-from train.run_dir import BEST, CHECKPOINT, load_checkpoint, load_network_state, read_run
+from train.run_dir import BEST, CHECKPOINT, EMA, load_checkpoint, load_network_state, read_run
 
-WEIGHTS = {"best": BEST, "last": CHECKPOINT}  # load_policy's weights= names and the files they read
+WEIGHTS = {"best": BEST, "last": CHECKPOINT, "ema": EMA}  # load_policy's weights= names and the files they read
 
 
 def load_policy(run: str | os.PathLike[str], weights: str = "best") -> Policy:
-    """The policy of `run` with its best weights (`weights="last"`: checkpoint.pt), on the CPU, in eval mode."""
+    """The policy of `run` with its best weights (`weights="last"`: checkpoint.pt, "ema": ema.pt), on the CPU,
+    in eval mode."""
     run = Path(run)
     stored = read_run(run)
     spec = model_spec(str(stored["model"]))
@@ -33,7 +34,9 @@ def load_policy(run: str | os.PathLike[str], weights: str = "best") -> Policy:
         raise RunError(f"{run / 'config.json'}: does not fit the {spec.name} config ({exc})") from exc
     path = run / WEIGHTS.get(weights, "")
     if weights not in WEIGHTS:
-        raise RunError(f"weights must be 'best' or 'last', got {weights!r}")
+        raise RunError(f"weights must be 'best', 'last' or 'ema', got {weights!r}")
+    if weights == "ema" and not path.is_file():
+        raise RunError(f"{run}: no {EMA}; the run was trained without --ema")
     network = spec.build(config, stored["normalization"])
     if network.state_dict():
         load_network_state(network, load_checkpoint(path, spec.name)["network"], path)

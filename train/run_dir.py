@@ -1,4 +1,5 @@
-"""A trained run on disk: config.json, normalization.json, checkpoint.pt (last), best.pt, metrics.csv, loss.png.
+"""A trained run on disk: config.json, normalization.json, checkpoint.pt (last), best.pt, metrics.csv, loss.png,
+and ema.pt (the weights' moving average) for a run trained with --ema.
 
 Checkpoints are written atomically (temp file, fsync, rename), so a killed
 trainer leaves the previous one intact. They are untrusted when read: loaded
@@ -27,6 +28,7 @@ CONFIG = "config.json"
 NORMALIZATION = "normalization.json"
 CHECKPOINT = "checkpoint.pt"
 BEST = "best.pt"
+EMA = "ema.pt"
 METRICS = "metrics.csv"
 LOSS_PLOT = "loss.png"
 RUN_FORMAT = 1

@@ -4,6 +4,11 @@ Samples are shuffled and noise is drawn from one seeded `torch.Generator` that
 is saved in every checkpoint with the network, the optimizer and the metrics,
 so `resume` continues exactly: the same loss curve as an uninterrupted run.
 
+`ema` > 0 keeps an exponential moving average of the weights beside them
+(torch's `AveragedModel`, updated after every Adam step) and writes it as ema.pt
+with every checkpoint. Its state is part of checkpoint.pt, so a resumed run
+continues the same average.
+
 Data parallel: started by `torchrun --nproc-per-node N -m train ...` (the
 environment holds WORLD_SIZE), every rank draws the same shuffle and noise seeds,
 takes every N-th sample of each batch, and DDP averages the gradients (gloo on
@@ -26,6 +31,7 @@ from typing import Any
 import torch
 import torch.distributed as dist
 from torch import nn
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 from dpl_data.dataset import open_dataset
 from train.errors import RunError, TrainError
@@ -35,6 +41,7 @@ from train.run_dir import (
     BEST,
     CHECKPOINT,
     CONFIG,
+    EMA,
     LOSS_PLOT,
     METRICS,
     RUN_FORMAT,
@@ -53,6 +60,7 @@ class TrainOptions:
     epochs: passes over the training samples. batch_size: samples per Adam step.
     checkpoint_every: epochs between checkpoint.pt writes (and one at the end).
     device: "cpu", "cuda" or "auto" (CUDA when present).
+    ema: decay of the weights' moving average per Adam step (0: none; 0.999 averages over about 1000 steps).
     precision: "fp32", or "bf16" for bfloat16 autocast of the forward pass (weights, Adam and the losses'
     reductions stay float32; on a CPU with AMX the convolutions run about 2.4x faster for ssarnn).
     """
@@ -69,6 +77,7 @@ class TrainOptions:
     threads: int | None = None  # torch CPU threads (None: the model's preference, else torch's default)
     precision: str = "fp32"
     compile: bool = False  # the spec's compile_parts (ssarnn: its CNNs through torch.compile)
+    ema: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -106,6 +115,18 @@ PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}
 def check_precision(name: str) -> None:
     if name not in PRECISIONS:
         raise TrainError(f"unknown precision {name!r}; precisions: {', '.join(PRECISIONS)}")
+
+
+def check_ema(decay: float) -> None:
+    if not 0.0 <= decay < 1.0:
+        raise TrainError(f"--ema must be in [0, 1) (0: no moving average), got {decay}")
+
+
+def _averaged(network: nn.Module, decay: float) -> AveragedModel | None:
+    """The moving average of `network`'s weights and buffers, or None for decay 0."""
+    if decay == 0.0:
+        return None
+    return AveragedModel(network, multi_avg_fn=get_ema_multi_avg_fn(decay), use_buffers=True)
 
 
 def autocast(device: torch.device, precision: str) -> torch.autocast:
@@ -175,12 +196,18 @@ def _open_run(spec: ModelSpec, config: Any, run: Path, resume: bool) -> tuple[An
 
 
 def _restore(checkpoint: dict, path: Path, network: nn.Module, optimizer: torch.optim.Optimizer,
-             generator: torch.Generator) -> tuple[int, list[dict[str, float]], float]:
+             generator: torch.Generator, averaged: AveragedModel | None,
+             decay: float) -> tuple[int, list[dict[str, float]], float]:
     """Load a checkpoint's states; returns (epoch, metric rows, best score)."""
     load_network_state(network, checkpoint["network"], path)
+    stored_decay = float(checkpoint.get("ema_decay", 0.0))
+    if "ema" in checkpoint and stored_decay != decay:  # a silent change would mix two averages
+        raise RunError(f"{path}: trained with --ema {stored_decay:g}; resume with the same --ema, not {decay:g}")
     try:
         optimizer.load_state_dict(checkpoint["optimizer"])
         generator.set_state(checkpoint["generator"])
+        if averaged is not None and "ema" in checkpoint:  # else the average starts from the resumed weights
+            averaged.load_state_dict(checkpoint["ema"])
         return int(checkpoint["epoch"]), list(checkpoint["metrics"]), float(checkpoint["best"])
     except (KeyError, ValueError, RuntimeError, TypeError) as exc:
         raise RunError(f"{path}: optimizer, generator or metrics do not fit ({exc.__class__.__name__})") from exc
@@ -188,7 +215,7 @@ def _restore(checkpoint: dict, path: Path, network: nn.Module, optimizer: torch.
 
 def _train_epoch(spec: ModelSpec, model: nn.Module, optimizer: torch.optim.Optimizer, generator: torch.Generator,
                  samples: list[Sample], config: Any, options: TrainOptions, device: torch.device, rank: int,
-                 world: int) -> dict[str, float]:
+                 world: int, averaged: AveragedModel | None = None) -> dict[str, float]:
     """One pass over `samples`; returns the mean per-sample losses (summed over all ranks)."""
     model.train()
     sums: dict[str, float] = {}
@@ -200,6 +227,8 @@ def _train_epoch(spec: ModelSpec, model: nn.Module, optimizer: torch.optim.Optim
         optimizer.zero_grad(set_to_none=True)
         (losses["loss"].sum() * (world / len(chunk))).backward()  # DDP averages over ranks: undo it
         optimizer.step()
+        if averaged is not None:
+            averaged.update_parameters(model.module if world > 1 else model)
         for key, value in losses.items():
             sums[key] = sums.get(key, 0.0) + float(value.detach().sum())
     if world > 1:
@@ -224,6 +253,7 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
 
 def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progress | None) -> TrainResult:
     check_precision(options.precision)
+    check_ema(options.ema)
     if options.compile and spec.compile_parts is None:
         raise TrainError(f"--compile: {spec.name} has no compiled path (ssarnn has)")
     rank, world, device = _start_process(spec, options)
@@ -245,28 +275,33 @@ def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progre
 
     torch.manual_seed(options.seed)
     network = spec.build(config, normalization).to(device)
+    averaged = _averaged(network, options.ema)  # before compiling: the average is stored, never run in training
     if options.compile:
         spec.compile_parts(network)
     optimizer = torch.optim.Adam(network.parameters(), lr=options.learning_rate)
     generator = torch.Generator().manual_seed(options.seed)
     start_epoch, rows, best = 0, [], math.inf
     if checkpoint is not None:
-        start_epoch, rows, best = _restore(checkpoint, run / CHECKPOINT, network, optimizer, generator)
+        start_epoch, rows, best = _restore(checkpoint, run / CHECKPOINT, network, optimizer, generator, averaged,
+                                           options.ema)
         if rank == 0:
             _rewrite_metrics(run / METRICS, rows)
     model = nn.parallel.DistributedDataParallel(network) if world > 1 else network
 
-    def save(path: Path, epoch: int, full: bool) -> None:
+    def save(path: Path, epoch: int, full: bool, weights: nn.Module = network) -> None:
         content: dict[str, Any] = {"format": RUN_FORMAT, "model": spec.name, "epoch": epoch,
-                                   "network": network.state_dict(), "config": asdict(config)}
+                                   "network": weights.state_dict(), "config": asdict(config)}
         if full:
             content.update(optimizer=optimizer.state_dict(), generator=generator.get_state(), metrics=rows,
                            best=best)
+            if averaged is not None:
+                content.update(ema=averaged.state_dict(), ema_decay=options.ema)
         save_checkpoint(path, content)
 
     for epoch in range(start_epoch + 1, options.epochs + 1):
         began = time.perf_counter()
-        means = _train_epoch(spec, model, optimizer, generator, train_samples, config, options, device, rank, world)
+        means = _train_epoch(spec, model, optimizer, generator, train_samples, config, options, device, rank, world,
+                             averaged)
         row: dict[str, float] = {"epoch": epoch, **{f"train_{k}": v for k, v in means.items()}}
         if valid_samples:
             valid = evaluate(spec, network, valid_samples, config, options.batch_size, device, options.precision)
@@ -281,6 +316,8 @@ def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progre
                 save(run / BEST, epoch, full=False)
             if epoch % options.checkpoint_every == 0 or epoch == options.epochs:
                 save(run / CHECKPOINT, epoch, full=True)
+                if averaged is not None:
+                    save(run / EMA, epoch, full=False, weights=averaged.module)
                 plot_losses(rows, run / LOSS_PLOT, f"{spec.name}: {run.name}")
         if progress is not None:
             progress(epoch, options.epochs, row)

@@ -34,7 +34,7 @@ def eval_command(
                                                 "obstacle, move-A-E, move-E-A")] = "neutral",
     ensemble: Annotated[bool, typer.Option(help="ACT-style temporal ensembling instead of every-H inference")] = False,
     weights: Annotated[str, typer.Option(help="best (best.pt) | last (checkpoint.pt, e.g. of a run still "
-                                              "training)")] = "best",
+                                              "training) | ema (ema.pt, of a run trained with --ema)")] = "best",
     hold_after_demo: Annotated[bool, typer.Option(
         "--hold-after-demo", help="stop asking the controller once the demonstration's duration has passed; "
                                   "the robot holds its last command (column name +hold)")] = False,
@@ -110,7 +110,7 @@ def _run_recipe(run: Path, ensemble: bool, command_hz: float | None, camera_fps:
     from train.run_dir import read_run
 
     if weights not in WEIGHTS:  # before anything is written (load_policy checks again in each worker)
-        raise EvalError(f"--weights must be best or last, got {weights!r}")
+        raise EvalError(f"--weights must be best, last or ema, got {weights!r}")
     model = str(read_run(run)["model"])
     if model not in MODEL_TASK:
         raise EvalError(f"{run}: a {model!r} run; dpl eval runs {', '.join(MODEL_TASK)}")

@@ -8,7 +8,7 @@ demonstrations moves its encoder's attention points but not its poses. Measured 
 the first `steps` inputs, where every demonstration starts from the same pose and
 only the image tells where the cups are.
 
-    python -m train.eval.image_use RUN --data DIR [--steps 15] [--weights best|last] [--onset 8] [--free]
+    python -m train.eval.image_use RUN --data DIR [--steps 15] [--weights best|last|ema] [--onset 8] [--free]
                                    [--also DIR] [--picture FILE]
 
 `--onset N` adds a second table: the y (m, the axis the stack's positions lie
@@ -153,7 +153,8 @@ def first_frame_points(run: Path, datasets: list[Path], out: Path, weights: str 
 def main(run: Annotated[Path, typer.Argument(help="a qdm run directory")],
          data: Annotated[Path, typer.Option("--data", help="the dataset it was trained on")],
          steps: Annotated[int, typer.Option("--steps", help="teacher-forced inputs from the start")] = 15,
-         weights: Annotated[str, typer.Option("--weights", help="best (best.pt) | last (checkpoint.pt)")] = "best",
+         weights: Annotated[str, typer.Option("--weights",
+                                              help="best (best.pt) | last (checkpoint.pt) | ema (ema.pt)")] = "best",
          onset: Annotated[int, typer.Option("--onset", help="also print the predicted y of the first N steps "
                                                            "(at most --steps)")] = 0,
          picture: Annotated[Path | None, typer.Option("--picture", help="PNG: points on every first frame")] = None,
