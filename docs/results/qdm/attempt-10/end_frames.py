@@ -4,9 +4,9 @@
 trials (same seeds, 70 Hz commands, 35 fps camera) and draws the head camera's view of each trial's last
 state at 4x the stored size, with the verdict, so that a success can be seen to be a pyramid.
 
-    python docs/results/qdm/attempt-10/end_frames.py SNAP OUT.png [--positions B,D] [--seeds 0,2]
+    python docs/results/qdm/attempt-10/end_frames.py SNAP OUT.png [--positions B,D] [--seeds 0,2] [--weights ema]
 
-SNAP: a qdm run directory (its checkpoint.pt is read).
+SNAP: a qdm run directory (its checkpoint.pt is read, or with --weights ema its ema.pt: attempt 11).
 """
 
 from __future__ import annotations
@@ -33,9 +33,10 @@ def main() -> None:
     parser.add_argument("out", type=Path)
     parser.add_argument("--positions", default="B,D")
     parser.add_argument("--seeds", default="0,2")
+    parser.add_argument("--weights", default="last")
     args = parser.parse_args()
     positions, seeds = args.positions.split(","), [int(s) for s in args.seeds.split(",")]
-    controller = ControllerRecipe(run=args.run, model="qdm", weights="last").build()
+    controller = ControllerRecipe(run=args.run, model="qdm", weights=args.weights).build()
     scene = make_scene("stack")
     renderer = mujoco.Renderer(scene.model, *VIEW_HW)
     figure, axes = plt.subplots(len(positions), len(seeds), figsize=(3.2 * len(seeds), 2.3 * len(positions)),
