@@ -2,7 +2,8 @@
 
 `dpl eval` judges a trial by the scene's criterion and says why it failed; this script reruns the same
 trials (same seeds, 70 Hz commands, 35 fps camera) and draws the head camera's view of each trial's last
-state at 4x the stored size, with the verdict, so that a success can be seen to be a pyramid.
+state at twice the head camera's render size (8x the stored size), with the verdict, so that a success
+can be seen to be a pyramid.
 
     python docs/results/qdm/attempt-10/end_frames.py SNAP OUT.png [--positions B,D] [--seeds 0,2] [--weights ema]
 
