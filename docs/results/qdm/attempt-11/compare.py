@@ -1,4 +1,4 @@
-"""Teacher-forced, raw weights (attempt 10's image_use files) against their moving average (this folder's).
+"""Teacher-forced, raw weights (attempt 10's image_use files, and this folder's past 9000) against their moving average (this folder's).
 
     python docs/results/qdm/attempt-11/compare.py   # writes compare.png beside this file
 
@@ -35,13 +35,15 @@ def read(path: Path) -> dict[str, float]:
     return {"pose": sum(errors) / len(errors), "B": max(gaps["B"]), "D": gaps["D"][-1]}
 
 
-def series(pattern: str, folder: Path) -> tuple[list[int], list[dict[str, float]]]:
-    found = sorted((int(m[1]), p) for p in folder.glob("image_use-*.md") if (m := re.match(pattern, p.name)))
+def series(pattern: str, *folders: Path) -> tuple[list[int], list[dict[str, float]]]:
+    found = sorted((int(m[1]), p) for folder in folders for p in folder.glob("image_use-*.md")
+                   if (m := re.match(pattern, p.name)))
     return [e for e, _ in found], [read(p) for _, p in found]
 
 
 def main() -> None:
-    raw = series(r"image_use-cups10-e(\d+)\.md$", ATTEMPT_10)
+    # this run's raw weights are attempt 10's; past 9000, where attempt 10's run was lost, they were measured here
+    raw = series(r"image_use-(?:cups10|raw)-e(\d+)\.md$", ATTEMPT_10, HERE)
     ema = series(r"image_use-ema-e(\d+)\.md$", HERE)
     figure, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     for ax, key, title in zip(axes, ("pose", "B", "D"), ("pose error at A, C, E (own frames)",
