@@ -1,4 +1,6 @@
-"""Teacher-forced, raw weights (attempt 10's image_use files, and this folder's past 9000) against their moving average (this folder's).
+"""Teacher-forced, the raw weights against their moving average (this folder's image_use files).
+
+The raw weights' files are attempt 10's, and past 9000, where attempt 10's run was lost, this folder's.
 
     python docs/results/qdm/attempt-11/compare.py   # writes compare.png beside this file
 
