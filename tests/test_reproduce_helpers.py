@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from train.eval import reproduce_qdm
 from train.eval.errors import EvalError
 from train.eval.reproduce import (
     Column,
@@ -111,6 +112,28 @@ def test_no_train_takes_a_hand_trained_run_whose_config_matches_its_name(tmp_pat
     wrong = RunPlan("qdm-horizon1", "qdm", {"horizon": 3}, 10_000)
     with pytest.raises(EvalError, match="horizon = 1, but qdm-horizon1 needs 3"):
         train_run(wrong, tmp_path, options, 0, lambda _: None, never)
+
+
+def test_a_hand_trained_run_must_have_the_plans_batch_size(tmp_path: Path):
+    plan = RunPlan("qdm", "qdm", {"horizon": 3}, 10_000, batch_size=1)
+    options = ReproduceOptions(out=tmp_path, no_train=True)
+    run = tmp_path / "runs" / "qdm"
+    write_run_files(run, "qdm", {"horizon": 3}, {"epochs": 10_000, "batch_size": 8}, {})
+    (run / "best.pt").write_bytes(b"")
+    with pytest.raises(EvalError, match="batch_size = 8, but qdm needs 1"):
+        train_run(plan, tmp_path, options, 0, lambda _: None, lambda run, resume: None)
+    write_run_files(run, "qdm", {"horizon": 3}, {"epochs": 10_000, "batch_size": 1}, {})
+    assert train_run(plan, tmp_path, options, 0, lambda _: None, lambda run, resume: None) == run
+    (run / "metrics.csv").write_text("epoch,train_loss\n1,8.0\n")
+    assert "| qdm | horizon=3, batch_size=1 | 1 |" in training_table([plan], {"qdm": run}, None)
+
+
+def test_the_qdm_ablations_each_change_one_flag_of_the_models_recipe():
+    model, *ablations = reproduce_qdm.RUNS
+    assert model.config["sigma_bins"] == 500.0 and model.config["pose_noise"] > 0  # attempt 6's, not the defaults
+    for plan in ablations:
+        changed = {k for k in model.config if plan.config.get(k, model.config[k]) != model.config[k]}
+        assert len(changed) == 1 and plan.batch_size == model.batch_size == 1, plan.name
 
 
 def test_resume_continues_a_checkpointed_run_and_refuses_one_without_a_checkpoint(tmp_path: Path):

@@ -76,6 +76,7 @@ class RunPlan:
     model: str
     config: dict[str, Any]
     paper_epochs: int | None  # None: fitted in closed form (ProMP)
+    batch_size: int | None = None  # None: the model's default
 
 
 @dataclass(frozen=True)
@@ -135,7 +136,8 @@ def derived_dataset(target: Path, make: Callable[[Path], object], say: Say) -> N
 
 
 def check_run(run: Path, plan: RunPlan) -> None:
-    """`run` is a `plan.model` run whose config has `plan.config`'s values (a hand-trained run must match)."""
+    """`run` is a `plan.model` run whose config has `plan.config`'s values and batch size (a hand-trained run must
+    match)."""
     from train.errors import RunError
     from train.run_dir import read_run
 
@@ -147,6 +149,9 @@ def check_run(run: Path, plan: RunPlan) -> None:
         if stored["config"].get(key) != value:
             raise EvalError(f"{run / 'config.json'}: {key} = {stored['config'].get(key)!r}, but {plan.name} "
                             f"needs {value!r}")
+    batch_size = (stored.get("training") or {}).get("batch_size")
+    if plan.batch_size is not None and batch_size != plan.batch_size:
+        raise EvalError(f"{run / 'config.json'}: batch_size = {batch_size!r}, but {plan.name} needs {plan.batch_size}")
 
 
 def train_run(plan: RunPlan, data: Path, options: ReproduceOptions, epochs: int, say: Say,
@@ -172,7 +177,7 @@ def train_run(plan: RunPlan, data: Path, options: ReproduceOptions, epochs: int,
     else:
         from train.cli import run_training
 
-        run_training(plan.model, dict(plan.config), data, epochs, False, run, resume, None, None, 0,
+        run_training(plan.model, dict(plan.config), data, epochs, False, run, resume, plan.batch_size, None, 0,
                      min(epochs, 50), "auto")
     return run
 

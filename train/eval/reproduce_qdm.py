@@ -46,10 +46,17 @@ QUICK_EPOCHS = 10
 QUICK_POSITIONS = ("C", "D")  # one trained, one untrained
 SLOW, FAST, FAST_FPS = 10.0, 70.0, 35.0  # [Hz], [Hz], camera [fps]: paper 000, Sec. IV-B
 
-RUNS = (RunPlan("qdm", "qdm", {"hierarchy": True, "softmax": True, "horizon": 3}, PAPER_EPOCHS),
-        RunPlan("qdm-no-hierarchy", "qdm", {"hierarchy": False}, PAPER_EPOCHS),
-        RunPlan("qdm-no-softmax", "qdm", {"softmax": False}, PAPER_EPOCHS),
-        RunPlan("qdm-horizon1", "qdm", {"horizon": 1}, PAPER_EPOCHS))
+# The paper's model as it stacked best here (attempt 6, docs/results/qdm: A, C and E in 30 of 30 trials at 10,000
+# epochs): noise on the input pose against the copycat shortcut, the points drawn back into the frame, the paper's
+# sigma as a fraction of the range (500 of 2000 bins) read by the fit, one episode per Adam step. With the paper's
+# values alone (the defaults of `dpl train qdm`) it copied its pose history and failed every trial. Each ablation
+# changes one flag of it.
+RECIPE = {"pose_noise": 0.02, "image_weight": 10.0, "sigma_bins": 500.0, "decode": "fit"}
+RECIPE_BATCH = 1
+RUNS = (RunPlan("qdm", "qdm", {**RECIPE, "hierarchy": True, "softmax": True, "horizon": 3}, PAPER_EPOCHS, RECIPE_BATCH),
+        RunPlan("qdm-no-hierarchy", "qdm", {**RECIPE, "hierarchy": False}, PAPER_EPOCHS, RECIPE_BATCH),
+        RunPlan("qdm-no-softmax", "qdm", {**RECIPE, "softmax": False}, PAPER_EPOCHS, RECIPE_BATCH),
+        RunPlan("qdm-horizon1", "qdm", {**RECIPE, "horizon": 1}, PAPER_EPOCHS, RECIPE_BATCH))
 ENSEMBLE = "qdm+ensemble"  # ACT-style temporal ensembling of the paper's model (Table I's ACT columns)
 UNSEEN = ("lighting", "perturb", "noise", "obstacle")  # Fig. 3 (C)-(E) and the obstacle: no numbers in the paper
 
