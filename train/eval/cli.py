@@ -38,6 +38,9 @@ def eval_command(
     hold_after_demo: Annotated[bool, typer.Option(
         "--hold-after-demo", help="stop asking the controller once the demonstration's duration has passed; "
                                   "the robot holds its last command (column name +hold)")] = False,
+    input_ratio: Annotated[float, typer.Option(
+        "--input-ratio", help="qdm: share of the measured pose in the pose the policy is fed, the rest its own "
+                              "last prediction (1: the paper's; column name +input-ratio-R)")] = 1.0,
     workers: Annotated[int, typer.Option(help="worker processes (spawned)")] = 1,
     seed: Annotated[int, typer.Option(help="trial i of each cell gets seed + i")] = 0,
     speed: Annotated[float | None, typer.Option(help="handover: the human's time scale 0.4..1.6")] = None,
@@ -60,7 +63,8 @@ def eval_command(
     if (run is None) == (baseline is None):
         raise EvalError("give a run directory or --baseline NAME (none, replay-mean, replay-nearest, expert)")
     if run is not None:
-        recipe, run_task, command_hz, camera_fps = _run_recipe(run, ensemble, command_hz, camera_fps, weights)
+        recipe, run_task, command_hz, camera_fps = _run_recipe(run, ensemble, command_hz, camera_fps, weights,
+                                                               input_ratio)
         task = task or run_task
         out = out or run / "eval"
     else:
@@ -103,7 +107,7 @@ def _offline(run: Path | None, others: list[Path], data: Path | None, out: Path 
 
 
 def _run_recipe(run: Path, ensemble: bool, command_hz: float | None, camera_fps: float | None,
-                weights: str = "best") -> tuple[object, str, float | None, float | None]:
+                weights: str = "best", input_ratio: float = 1.0) -> tuple[object, str, float | None, float | None]:
     from train.eval.policy_controller import DEFAULT_CAMERA_FPS, DEFAULT_COMMAND_HZ, MODEL_TASK
     from train.eval.runner import ControllerRecipe
     from train.policy import WEIGHTS
@@ -114,9 +118,14 @@ def _run_recipe(run: Path, ensemble: bool, command_hz: float | None, camera_fps:
     model = str(read_run(run)["model"])
     if model not in MODEL_TASK:
         raise EvalError(f"{run}: a {model!r} run; dpl eval runs {', '.join(MODEL_TASK)}")
+    if not 0 <= input_ratio <= 1:
+        raise EvalError(f"--input-ratio must be in [0, 1], got {input_ratio:g}")
+    if input_ratio != 1 and model != "qdm":
+        raise EvalError(f"{run}: --input-ratio is for qdm runs; a {model} policy is fed its measured state only")
     hz = command_hz or DEFAULT_COMMAND_HZ[model]
     fps = camera_fps or min(DEFAULT_CAMERA_FPS[model], hz)
-    return ControllerRecipe(run=run, model=model, ensemble=ensemble, weights=weights), MODEL_TASK[model], hz, fps
+    recipe = ControllerRecipe(run=run, model=model, ensemble=ensemble, weights=weights, input_ratio=input_ratio)
+    return recipe, MODEL_TASK[model], hz, fps
 
 
 def _data_task(baseline: str | None, data: Path | None, task: str | None) -> str:

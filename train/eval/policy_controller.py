@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop.scenes import Command, Scene
+from train.eval.errors import EvalError
 from train.eval.trial import TrialSpec
 from train.models.spec import Policy
 from train.policy import load_policy, lower_hidden_state
@@ -33,19 +34,23 @@ SNAPSHOTS = 6  # frames kept per trial
 MODEL_TASK = {"qdm": "stack", "ssarnn": "towel", "lstm": "handover", "promp": "handover"}
 
 
-def controller_name(model: str, ensemble: bool) -> str:
+def controller_name(model: str, ensemble: bool, input_ratio: float = 1.0) -> str:
     """A trained run's name in the tables."""
-    return f"{model}{'+ensemble' if ensemble else ''}"
+    return f"{model}{'+ensemble' if ensemble else ''}{f'+input-ratio-{input_ratio:g}' if input_ratio != 1 else ''}"
 
 
 class PolicyController:
     """Drives a trial with a policy (`from_run`: `load_policy(run)`); keeps the lower LSTMs' hidden state
     after every inference (`hidden_states`, for the PCA picture)."""
 
-    def __init__(self, policy: Policy, model: str, ensemble: bool = False) -> None:
+    def __init__(self, policy: Policy, model: str, ensemble: bool = False, input_ratio: float = 1.0) -> None:
         self.policy, self.model, self.ensemble = policy, model, ensemble
+        if input_ratio != 1.0:
+            if not hasattr(policy, "input_ratio"):
+                raise EvalError(f"--input-ratio: a {model} policy is fed its measured state only (qdm takes it)")
+            policy.input_ratio = input_ratio
         self.task = MODEL_TASK[model]
-        self.name = controller_name(model, ensemble)
+        self.name = controller_name(model, ensemble, input_ratio)
         self.needs_images = model in IMAGE_MODELS
         self.threshold = GRIPPER_CLOSED_ABOVE[self.task]
         self.hidden_states: list[np.ndarray] = []
@@ -53,8 +58,9 @@ class PolicyController:
         self.inferences = 0
 
     @classmethod
-    def from_run(cls, run: Path, model: str, ensemble: bool = False, weights: str = "best") -> PolicyController:
-        return cls(load_policy(run, weights), model, ensemble)
+    def from_run(cls, run: Path, model: str, ensemble: bool = False, weights: str = "best",
+                 input_ratio: float = 1.0) -> PolicyController:
+        return cls(load_policy(run, weights), model, ensemble, input_ratio)
 
     def time_scale(self, scene: Scene, command_hz: float) -> float:
         return command_hz / DEMO_RATE_HZ[self.task]

@@ -30,6 +30,7 @@ class ControllerRecipe:
     model: str | None = None
     ensemble: bool = False
     weights: str = "best"  # a run's best.pt, or "last": its checkpoint.pt (a run still training)
+    input_ratio: float = 1.0  # share of the measured pose in the pose a qdm policy is fed (QDMPolicy)
     label: str | None = None  # the controller's name in the tables (default: the baseline's or the model's)
 
     @property
@@ -39,7 +40,7 @@ class ControllerRecipe:
             return self.label or self.baseline
         from train.eval.policy_controller import controller_name
 
-        return controller_name(str(self.model), self.ensemble)
+        return controller_name(str(self.model), self.ensemble, self.input_ratio)
 
     def build(self) -> TrialController:
         if self.baseline is not None:
@@ -51,7 +52,8 @@ class ControllerRecipe:
         else:
             from train.eval.policy_controller import PolicyController
 
-            controller = PolicyController.from_run(self.run, self.model, self.ensemble, self.weights)
+            controller = PolicyController.from_run(self.run, self.model, self.ensemble, self.weights,
+                                                   self.input_ratio)
         if self.label is not None:
             controller.name = self.label
         return controller

@@ -217,17 +217,25 @@ def losses(network: nn.Module, batch: Batch, config: QDMConfig, noise_seed: int 
 
 
 class QDMPolicy:
-    """The qdm policy: one camera frame and pose in, the poses of the next T steps out."""
+    """The qdm policy: one camera frame and pose in, the poses of the next T steps out.
+
+    `input_ratio` (1: the paper's, the measured pose) is the share of the measured pose in the pose it is fed;
+    the rest is its own last prediction of that pose (t+T of the step before), as eipl's `input_param` mixes
+    them in online generation. At 70 Hz the arm trails its commands, so the measured pose is behind the one
+    the model was trained to see next.
+    """
 
     def __init__(self, network: QDMRNN, config: QDMConfig, normalization: dict[str, Any]) -> None:
         self.network, self.config = network.eval(), config
         self.names, self.horizon = list(POSE_NAMES), config.horizon
         self.image_hw = tuple(normalization["image_hw"])
         self.points: np.ndarray | None = None  # the last attention points at t+T (K, 2), for pictures
+        self.input_ratio = 1.0
         self.reset()
 
     def reset(self) -> None:
         self.state = self.network.initial_state(1)
+        self.predicted: torch.Tensor | None = None  # the last step's pose of t+T, normalized
 
     def step(self, obs: dict[str, Any]) -> np.ndarray:
         """obs: obs/images/<camera> (H, W, 3) uint8, obs/ee_pos (3,), obs/gripper (1,) -> (T, 3) (y, z, gripper)."""
@@ -237,9 +245,12 @@ class QDMPolicy:
         net = self.network
         pose = torch.from_numpy(pose_of(np.asarray(obs["obs/ee_pos"]), np.asarray(obs["obs/gripper"])))
         pose = (pose - net.pose_low) / (net.pose_high - net.pose_low)
+        if self.predicted is not None and self.input_ratio < 1:
+            pose = self.input_ratio * pose + (1 - self.input_ratio) * self.predicted
         frame = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float() / 255.0
         poses, points, self.state = net.step(frame, pose[None], self.state)
         self.points = points[0].numpy()
+        self.predicted = poses[0, -1]
         return (poses[0] * (net.pose_high - net.pose_low) + net.pose_low).numpy()
 
 
