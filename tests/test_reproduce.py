@@ -38,7 +38,8 @@ def test_reproduce_qdm_quick_reports_every_run_and_column_and_reevaluates_withou
         assert f"| {plan.name} | " in report
         assert f"| {reproduce_qdm.QUICK_EPOCHS} | {reproduce_qdm.QUICK_EPOCHS} | 10000 |" in report
     for column in reproduce_qdm.QUICK_TABLE_I:
-        assert f"{column.controller} (neutral, 70 Hz)" in report
+        assert f"{column.name} (neutral, 70 Hz)" in report
+    assert "qdm+input-ratio-0+hold (neutral, 70 Hz)" in report  # fed its own pose, held at the demo's length
     for row in (*reproduce_qdm.QUICK_POSITIONS, "Ave."):
         assert f"| {row} | " in report
     for label in reproduce_qdm.PAPER_TABLE_I:

@@ -162,6 +162,13 @@ def test_picture_links_are_relative_to_out_and_only_name_drawn_pictures(tmp_path
                      "[trajectories](eval/qdm-70hz-neutral+black-bg/trajectories.png)\n")
 
 
+def test_a_held_column_has_its_own_folder_and_the_name_evaluate_gives_its_results(tmp_path: Path):
+    held = Column("qdm+input-ratio-0", ("neutral",), 70.0, 35.0, hold_after_demo=True)
+    assert held.name == "qdm+input-ratio-0+hold" and Column("qdm", ("neutral",), 70.0, 35.0).name == "qdm"
+    assert eval_dir(tmp_path, held) == tmp_path / "eval" / "qdm+input-ratio-0+hold-70hz-neutral"
+    assert reproduce_qdm.recipes({"qdm": tmp_path}, tmp_path)["qdm+input-ratio-0"].input_ratio == 0.0
+
+
 def test_stages_line_names_every_stage_and_the_total():
     stages = Stages({"record": 37.0, "train": 150.0})
     assert stages.line() == "Wall time: record 37 s, train 2.5 min; total 3.1 min."

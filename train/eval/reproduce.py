@@ -81,12 +81,19 @@ class RunPlan:
 
 @dataclass(frozen=True)
 class Column:
-    """One evaluate() call: a controller under `conditions` at one command rate [Hz] / camera rate [fps]."""
+    """One evaluate() call: a controller under `conditions` at one command rate [Hz] / camera rate [fps];
+    `hold_after_demo` stops asking it at the demonstration's length (`dpl eval --hold-after-demo`)."""
 
     controller: str
     conditions: tuple[str, ...]
     command_hz: float
     camera_fps: float
+    hold_after_demo: bool = False
+
+    @property
+    def name(self) -> str:
+        """The controller's name in the tables (evaluate() adds +hold to a held one)."""
+        return f"{self.controller}{'+hold' if self.hold_after_demo else ''}"
 
 
 def open_out(options: ReproduceOptions) -> None:
@@ -190,7 +197,7 @@ def reference_recipes(data: Path) -> dict[str, ControllerRecipe]:
 
 def eval_dir(out: Path, column: Column) -> Path:
     conditions = "+".join(column.conditions)
-    return out / "eval" / f"{column.controller}-{column.command_hz:g}hz-{conditions}"
+    return out / "eval" / f"{column.name}-{column.command_hz:g}hz-{conditions}"
 
 
 def evaluate_columns(task: str, columns: Sequence[Column], recipes: dict[str, ControllerRecipe],
@@ -202,10 +209,9 @@ def evaluate_columns(task: str, columns: Sequence[Column], recipes: dict[str, Co
     results: list[TrialResult] = []
     for column in columns:
         out = eval_dir(options.out, column)
-        say(f"evaluating {column.controller} at {column.command_hz:g} Hz: {', '.join(column.conditions)} "
-            f"into {out}")
+        say(f"evaluating {column.name} at {column.command_hz:g} Hz: {', '.join(column.conditions)} into {out}")
         results += evaluate(EvalOptions(task=task, recipe=recipes[column.controller], out=out,
                                         positions=tuple(positions), conditions=column.conditions, trials=trials,
                                         command_hz=column.command_hz, camera_fps=column.camera_fps,
-                                        workers=options.workers))
+                                        workers=options.workers, hold_after_demo=column.hold_after_demo))
     return results

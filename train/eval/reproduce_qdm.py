@@ -13,6 +13,7 @@ under every condition of the table.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 from train.eval.reproduce import (
@@ -58,19 +59,22 @@ RUNS = (RunPlan("qdm", "qdm", {**RECIPE, "hierarchy": True, "softmax": True, "ho
         RunPlan("qdm-no-softmax", "qdm", {**RECIPE, "softmax": False}, PAPER_EPOCHS, RECIPE_BATCH),
         RunPlan("qdm-horizon1", "qdm", {**RECIPE, "horizon": 1}, PAPER_EPOCHS, RECIPE_BATCH))
 ENSEMBLE = "qdm+ensemble"  # ACT-style temporal ensembling of the paper's model (Table I's ACT columns)
+# Ours, not the paper's: fed its own last predicted pose instead of the measured one, which trails the commands at
+# 70 Hz, and stopped at the demonstration's length (docs/results/qdm/attempt-11, "After the run": 39/50 there).
+OWN_POSE = "qdm+input-ratio-0"
 UNSEEN = ("lighting", "perturb", "noise", "obstacle")  # Fig. 3 (C)-(E) and the obstacle: no numbers in the paper
 
 # The evaluations: Table I (Slow, Fast, Black BG; the ablations at 70 Hz) and the unseen environments.
 TABLE_I = (
     Column("qdm", ("neutral",), SLOW, SLOW), Column("qdm", ("neutral", "black-bg"), FAST, FAST_FPS),
     Column(ENSEMBLE, ("neutral",), SLOW, SLOW), Column(ENSEMBLE, ("neutral", "black-bg"), FAST, FAST_FPS),
+    Column(OWN_POSE, ("neutral",), FAST, FAST_FPS, hold_after_demo=True),
     *(Column(plan.name, ("neutral",), FAST, FAST_FPS) for plan in RUNS[1:]),
     *(Column(name, ("neutral",), SLOW, SLOW) for name in REFERENCES),
     *(Column(name, ("neutral", "black-bg"), FAST, FAST_FPS) for name in REFERENCES),
 )
 UNSEEN_TABLE = tuple(Column(name, UNSEEN, FAST, FAST_FPS) for name in ("qdm", ENSEMBLE, *REFERENCES))
-QUICK_TABLE_I = tuple(Column(c.controller, ("neutral",), FAST, FAST_FPS) for c in TABLE_I
-                      if c.command_hz == FAST)
+QUICK_TABLE_I = tuple(replace(c, conditions=("neutral",)) for c in TABLE_I if c.command_hz == FAST)
 
 # Paper 000, Table I [%] per position (real robot, 10 trials each).
 PAPER_TABLE_I = {
@@ -96,6 +100,7 @@ visual noise, obstacle) are shown in Fig. 3 without success rates."""
 def recipes(runs: dict[str, Path], data: Path) -> dict[str, ControllerRecipe]:
     named = {name: ControllerRecipe(run=run, model="qdm", label=name) for name, run in runs.items()}
     named[ENSEMBLE] = ControllerRecipe(run=runs["qdm"], model="qdm", ensemble=True, label=ENSEMBLE)
+    named[OWN_POSE] = ControllerRecipe(run=runs["qdm"], model="qdm", input_ratio=0.0)
     return {**named, **reference_recipes(data)}
 
 

@@ -131,7 +131,7 @@ def picture_links(out: Path, columns: Sequence[Column]) -> str:
         if found:
             links = ", ".join(f"[{name.removesuffix('.png')}]({(folder / name).relative_to(out).as_posix()})"
                               for name in found)
-            lines.append(f"- {column.controller} at {column.command_hz:g} Hz ({', '.join(column.conditions)}): "
+            lines.append(f"- {column.name} at {column.command_hz:g} Hz ({', '.join(column.conditions)}): "
                          f"{links}")
     return "\n".join(lines) + "\n"
 
