@@ -60,7 +60,7 @@ RUNS = (RunPlan("qdm", "qdm", {**RECIPE, "hierarchy": True, "softmax": True, "ho
         RunPlan("qdm-horizon1", "qdm", {**RECIPE, "horizon": 1}, PAPER_EPOCHS, RECIPE_BATCH))
 ENSEMBLE = "qdm+ensemble"  # ACT-style temporal ensembling of the paper's model (Table I's ACT columns)
 # Ours, not the paper's: fed its own last predicted pose instead of the measured one, which trails the commands at
-# 70 Hz, and stopped at the demonstration's length (docs/results/qdm/attempt-11, "After the run": 39/50 there).
+# 70 Hz, and stopped at the demonstration's length (docs/results/qdm/attempt-11, "After the run": 10-39/50 there).
 OWN_POSE = "qdm+input-ratio-0"
 UNSEEN = ("lighting", "perturb", "noise", "obstacle")  # Fig. 3 (C)-(E) and the obstacle: no numbers in the paper
 
