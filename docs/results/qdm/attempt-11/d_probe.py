@@ -4,7 +4,7 @@ episode (not only the onset that `image_use` measures).
     python d_probe.py SNAP --data DATA/stack --also DATA/stack-bd [--weights ema]
 
 Prints, per point: its x in the first frame at each position, the share of the cups' move it follows there
-(the slope that the shift augmentation uses, qdm_spec._cup_points), its x's spread over each episode and its
+(qdm_spec._cup_points, what the shift augmentation moves it by), its x's spread over each episode and its
 correlation with the hand's y over the trained episodes. Then, per position, the largest |predicted - recorded|
 y of t+T in each window of 10 steps, fed the recorded poses and frames.
 """
@@ -16,9 +16,10 @@ import numpy as np
 import torch
 import typer
 
+from teleop.scenes.stack import StackScene
 from train.eval.image_use import _episodes, _images, _qdm_network, _rollout
+from train.models.qdm_spec import _cup_points
 
-CUPS_X_PER_M = 1.21  # qdm's shift_point_x_per_m
 WINDOW = 10
 
 
@@ -27,23 +28,22 @@ def main(snap: Annotated[Path, typer.Argument()], data: Annotated[Path, typer.Op
     network = _qdm_network(snap, weights)
     episodes = {**_episodes(data, network.config.camera, None), **_episodes(also, network.config.camera, None)}
     names = sorted(episodes)
-    trained = [n for n in names if n in ("A", "C", "E")]
-    stack_y = {"A": -0.2, "B": -0.1, "C": 0.0, "D": 0.1, "E": 0.2}
+    trained = [n for n in names if n in StackScene.training_positions]
     with torch.no_grad():
         points = {n: network.encoder(_images(episodes[n][0])).numpy() for n in names}  # (N, K, 2)
-    y = np.array([stack_y[n] for n in trained])
-    first = np.stack([points[n][0, :, 0] for n in trained])
-    slope = ((first - first.mean(0)) * (y - y.mean())[:, None]).sum(0) / ((y - y.mean()) ** 2).sum()
+    reference = {"reference_images": torch.from_numpy(np.stack([episodes[n][0][0] for n in trained])),
+                 "reference_y": torch.tensor([StackScene.positions[n] for n in trained])}
+    config = network.config
+    follows = _cup_points(network.encoder, reference, config.points, config.shift_point_x_per_m).numpy()
+    hand = np.concatenate([episodes[n][1][:, 0] for n in trained])
     print("| point | first-frame x at " + ", ".join(names) + " | follows the cups | x's SD over the episode at "
           + ", ".join(names) + " | r with the hand's y |")
     print("|---|---|---|---|---|")
-    for k in range(points[names[0]].shape[1]):
-        hand = np.concatenate([episodes[n][1][:, 0] for n in trained])
+    for k in range(config.points):
         x = np.concatenate([points[n][:, k, 0] for n in trained])
-        print(f"| {k} | {', '.join(f'{points[n][0, k, 0]:.3f}' for n in names)} | "
-              f"{np.clip(slope[k] / CUPS_X_PER_M, 0, 1):.2f} | "
+        print(f"| {k} | {', '.join(f'{points[n][0, k, 0]:.3f}' for n in names)} | {follows[k]:.2f} | "
               f"{', '.join(f'{points[n][:, k, 0].std():.3f}' for n in names)} | {np.corrcoef(hand, x)[0, 1]:.2f} |")
-    horizon = network.config.horizon
+    horizon = config.horizon
     print(f"\nTeacher-forced, the largest |predicted - recorded| y of t+T [cm] in windows of {WINDOW} steps:\n")
     for n in names:
         frames, poses = episodes[n]
