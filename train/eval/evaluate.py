@@ -68,14 +68,19 @@ def trial_specs(options: EvalOptions) -> list[TrialSpec]:
     return specs
 
 
+def held_name(name: str) -> str:
+    """The name of a controller run with `hold_after_demo`: its own column, not the same controller."""
+    return f"{name}+hold"
+
+
 def evaluate(options: EvalOptions, on_done: Callable[[TrialResult], None] | None = None) -> list[TrialResult]:
     """Run the trials and write results.csv, results.md, trials.json and the pictures into `options.out`."""
     specs = trial_specs(options)
     if options.out.exists() and not options.out.is_dir():
         raise EvalError(f"{options.out}: exists and is not a directory")
     recipe = options.recipe
-    if options.hold_after_demo:  # its own column: a held controller is not the same controller
-        recipe = replace(recipe, label=f"{recipe.name}+hold")
+    if options.hold_after_demo:
+        recipe = replace(recipe, label=held_name(recipe.name))
     results = run_trials(recipe, specs, options.workers, on_done)
     options.out.mkdir(parents=True, exist_ok=True)
     _write(options.out / "results.csv", to_csv(results))

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from train.eval.errors import EvalError
+from train.eval.evaluate import held_name
 from train.eval.runner import ControllerRecipe
 from train.eval.trial import TrialResult
 
@@ -92,8 +93,8 @@ class Column:
 
     @property
     def name(self) -> str:
-        """The controller's name in the tables (evaluate() adds +hold to a held one)."""
-        return f"{self.controller}{'+hold' if self.hold_after_demo else ''}"
+        """The controller's name in the tables, as evaluate() gives it."""
+        return held_name(self.controller) if self.hold_after_demo else self.controller
 
 
 def open_out(options: ReproduceOptions) -> None:
