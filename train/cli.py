@@ -40,20 +40,23 @@ ThreadsOpt = Annotated[int | None, typer.Option("--threads", help="torch CPU thr
 PrecisionOpt = Annotated[str, typer.Option("--precision", help="fp32 | bf16 (bfloat16 autocast of the forward pass)")]
 EmaOpt = Annotated[float, typer.Option("--ema", help="also keep a moving average of the weights, decay per step "
                                                      "(e.g. 0.999), as ema.pt (`dpl eval --weights ema`); 0: none")]
+ScheduleOpt = Annotated[str, typer.Option("--lr-schedule", help="constant (the papers') | cosine (from --lr at "
+                                                                "epoch 1 towards 0 at the last epoch)")]
 
 
 def run_training(model: str, config_values: dict[str, Any], data: Path | None, epochs: int | None, quick: bool,
                  out: Path | None, resume: bool, batch_size: int | None, lr: float | None, seed: int,
                  checkpoint_every: int, device: str, threads: int | None = None, precision: str = "fp32",
-                 compile_parts: bool = False, ema: float = 0.0) -> None:
+                 compile_parts: bool = False, ema: float = 0.0, lr_schedule: str = "constant") -> None:
     """The shared body of every `dpl train MODEL` command."""
     from train.models import model_spec
     from train.run_dir import latest_run, new_run_path
-    from train.trainer import TrainOptions, check_ema, check_precision
+    from train.trainer import TrainOptions, check_ema, check_lr_schedule, check_precision
 
     spec = model_spec(model)
     check_precision(precision)
     check_ema(ema)
+    check_lr_schedule(lr_schedule)
     data = data if data is not None else data_root() / spec.task
     if not (data / "dataset.json").is_file():
         raise TrainError(f"{data}: no dataset; record one with `dpl record --task {spec.task}` "
@@ -71,7 +74,7 @@ def run_training(model: str, config_values: dict[str, Any], data: Path | None, e
     options = TrainOptions(data=data, out=out, epochs=epochs, batch_size=batch_size or spec.batch_size,
                            learning_rate=lr or spec.learning_rate, seed=seed, checkpoint_every=checkpoint_every,
                            device=device, resume=resume, threads=threads, precision=precision,
-                           compile=compile_parts, ema=ema)
+                           compile=compile_parts, ema=ema, lr_schedule=lr_schedule)
     if options.batch_size < 1 or not options.learning_rate > 0:
         raise TrainError(f"--batch-size must be >= 1 and --lr > 0, "
                          f"got {options.batch_size} and {options.learning_rate}")
@@ -109,7 +112,7 @@ def _train_with_progress(spec: Any, config: Any, options: Any) -> None:
 def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False, out: OutOpt = None,
         resume: ResumeOpt = False, batch_size: BatchOpt = None, lr: LrOpt = None, seed: SeedOpt = 0,
         checkpoint_every: EveryOpt = 50, device: DeviceOpt = "auto", threads: ThreadsOpt = None,
-        precision: PrecisionOpt = "fp32", ema: EmaOpt = 0.0,
+        precision: PrecisionOpt = "fp32", ema: EmaOpt = 0.0, lr_schedule: ScheduleOpt = "constant",
         hierarchy: Annotated[bool, typer.Option("--hierarchy/--no-hierarchy", help="ablation: one LSTM")] = True,
         softmax: Annotated[bool, typer.Option("--softmax/--no-softmax",
                                               help="ablation: regress each pose value (MSE)")] = True,
@@ -147,14 +150,14 @@ def qdm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False,
                          "image_decoder": image_decoder, "input_ratio": input_ratio,
                          "point_noise": point_noise, "decode": decode, "shift_m": shift},
                  data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads,
-                 precision, ema=ema)
+                 precision, ema=ema, lr_schedule=lr_schedule)
 
 
 @app.command()
 def lstm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False, out: OutOpt = None,
          resume: ResumeOpt = False, batch_size: BatchOpt = None, lr: LrOpt = None, seed: SeedOpt = 0,
          checkpoint_every: EveryOpt = 10, device: DeviceOpt = "auto", threads: ThreadsOpt = None,
-         precision: PrecisionOpt = "fp32", ema: EmaOpt = 0.0,
+         precision: PrecisionOpt = "fp32", ema: EmaOpt = 0.0, lr_schedule: ScheduleOpt = "constant",
          nx: Annotated[int, typer.Option("--nx", help="input window, frames")] = 10,
          ny: Annotated[int, typer.Option("--ny", help="output window, frames (<= nx)")] = 10,
          hidden: Annotated[int, typer.Option("--hidden", help="LSTM units")] = 50,
@@ -167,7 +170,7 @@ def lstm(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False
     run_training("lstm", {"nx": nx, "ny": ny, "hidden": hidden, "stride": stride, "filter_sigma_s": filter_sigma,
                           "input_noise": input_noise},
                  data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device, threads,
-                 precision, ema=ema)
+                 precision, ema=ema, lr_schedule=lr_schedule)
 
 
 @app.command()

@@ -27,6 +27,7 @@ from train.cli import (
     PrecisionOpt,
     QuickOpt,
     ResumeOpt,
+    ScheduleOpt,
     SeedOpt,
     ThreadsOpt,
     app,
@@ -71,7 +72,7 @@ def _say_overlap_source(data: Path | None, overlap_px: int | None) -> None:
 def ssarnn(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = False, out: OutOpt = None,
            resume: ResumeOpt = False, batch_size: BatchOpt = None, lr: LrOpt = None, seed: SeedOpt = 0,
            checkpoint_every: EveryOpt = 50, device: DeviceOpt = "auto", threads: ThreadsOpt = None,
-           precision: PrecisionOpt = "fp32", ema: EmaOpt = 0.0,
+           precision: PrecisionOpt = "fp32", ema: EmaOpt = 0.0, lr_schedule: ScheduleOpt = "constant",
            compile_parts: Annotated[bool, typer.Option(
                "--compile", help="the CNNs through torch.compile (2-core CPU: 0.98-1.36x the frames/s)")] = False,
            model: Annotated[int, typer.Option("--model", help="paper 001 Table I row: 1 SARNN (mono) .. "
@@ -102,4 +103,4 @@ def ssarnn(data: DataOpt = None, epochs: EpochsOpt = None, quick: QuickOpt = Fal
                   alpha_joint=alpha_joint, alpha_x=alpha_x, alpha_y=alpha_y, image_noise=image_noise,
                   joint_noise=joint_noise)
     run_training("ssarnn", values, data, epochs, quick, out, resume, batch_size, lr, seed, checkpoint_every, device,
-                 threads, precision, compile_parts, ema)
+                 threads, precision, compile_parts, ema, lr_schedule)

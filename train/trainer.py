@@ -9,6 +9,13 @@ so `resume` continues exactly: the same loss curve as an uninterrupted run.
 with every checkpoint. Its state is part of checkpoint.pt, so a resumed run
 continues the same average.
 
+`lr_schedule` "cosine" anneals Adam's learning rate over the run's epochs, from
+`learning_rate` at epoch 1 towards 0 at the last (half a cosine, set at the start
+of each epoch); "constant" (the default, the papers') keeps it. The rate is a
+function of the epoch alone, so a resumed run continues it exactly; the schedule
+and its length are stored in every checkpoint, and resuming with another one is
+refused rather than silently bending the curve. Each metrics row has its `lr`.
+
 Data parallel: started by `torchrun --nproc-per-node N -m train ...` (the
 environment holds WORLD_SIZE), every rank draws the same shuffle and noise seeds,
 takes every N-th sample of each batch, and DDP averages the gradients (gloo on
@@ -61,6 +68,7 @@ class TrainOptions:
     checkpoint_every: epochs between checkpoint.pt writes (and one at the end).
     device: "cpu", "cuda" or "auto" (CUDA when present).
     ema: decay of the weights' moving average per Adam step (0: none; 0.999 averages over about 1000 steps).
+    lr_schedule: "constant", or "cosine" from learning_rate at epoch 1 towards 0 at epoch `epochs`.
     precision: "fp32", or "bf16" for bfloat16 autocast of the forward pass (weights, Adam and the losses'
     reductions stay float32; on a CPU with AMX the convolutions run about 2.4x faster for ssarnn).
     """
@@ -78,6 +86,7 @@ class TrainOptions:
     precision: str = "fp32"
     compile: bool = False  # the spec's compile_parts (ssarnn: its CNNs through torch.compile)
     ema: float = 0.0
+    lr_schedule: str = "constant"
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -120,6 +129,42 @@ def check_precision(name: str) -> None:
 def check_ema(decay: float) -> None:
     if not 0.0 <= decay < 1.0:
         raise TrainError(f"--ema must be in [0, 1) (0: no moving average), got {decay}")
+
+
+LR_SCHEDULES = ("constant", "cosine")
+
+
+def check_lr_schedule(name: str) -> None:
+    if name not in LR_SCHEDULES:
+        raise TrainError(f"unknown --lr-schedule {name!r}; schedules: {', '.join(LR_SCHEDULES)}")
+
+
+def learning_rate_at(epoch: int, options: TrainOptions) -> float:
+    """Adam's rate during `epoch` (1-based) under the options' schedule."""
+    if options.lr_schedule == "constant":
+        return options.learning_rate
+    return options.learning_rate * 0.5 * (1.0 + math.cos(math.pi * (epoch - 1) / options.epochs))
+
+
+def _schedule(options: TrainOptions) -> dict[str, Any]:
+    """What a checkpoint records of the schedule: enough to refuse a resume that would change it."""
+    if options.lr_schedule == "constant":
+        return {"lr_schedule": "constant"}
+    return {"lr_schedule": options.lr_schedule, "schedule_epochs": options.epochs,
+            "schedule_lr": options.learning_rate}
+
+
+def _check_schedule(checkpoint: dict, path: Path, options: TrainOptions) -> None:
+    stored = {k: checkpoint[k] for k in ("lr_schedule", "schedule_epochs", "schedule_lr") if k in checkpoint}
+    stored.setdefault("lr_schedule", "constant")  # checkpoints from before schedules
+    if stored == _schedule(options):
+        return
+    if stored["lr_schedule"] == "constant" or options.lr_schedule == "constant":
+        raise RunError(f"{path}: trained with --lr-schedule {stored['lr_schedule']}; resume with the same "
+                       f"--lr-schedule, not {options.lr_schedule}")
+    raise RunError(f"{path}: trained with --lr-schedule {stored['lr_schedule']} over {stored['schedule_epochs']} "
+                   f"epochs from --lr {stored['schedule_lr']:g}; resume with --epochs {stored['schedule_epochs']} "
+                   f"--lr {stored['schedule_lr']:g}, not {options.epochs} and {options.learning_rate:g}")
 
 
 def _averaged(network: nn.Module, decay: float) -> AveragedModel | None:
@@ -197,9 +242,11 @@ def _open_run(spec: ModelSpec, config: Any, run: Path, resume: bool) -> tuple[An
 
 def _restore(checkpoint: dict, path: Path, network: nn.Module, optimizer: torch.optim.Optimizer,
              generator: torch.Generator, averaged: AveragedModel | None,
-             decay: float) -> tuple[int, list[dict[str, float]], float]:
+             options: TrainOptions) -> tuple[int, list[dict[str, float]], float]:
     """Load a checkpoint's states; returns (epoch, metric rows, best score)."""
     load_network_state(network, checkpoint["network"], path)
+    _check_schedule(checkpoint, path, options)
+    decay = options.ema
     stored_decay = float(checkpoint.get("ema_decay", 0.0))
     if "ema" in checkpoint and stored_decay != decay:  # a silent change would mix two averages
         raise RunError(f"{path}: trained with --ema {stored_decay:g}; resume with the same --ema, not {decay:g}")
@@ -254,6 +301,7 @@ def train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progres
 def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progress | None) -> TrainResult:
     check_precision(options.precision)
     check_ema(options.ema)
+    check_lr_schedule(options.lr_schedule)
     if options.compile and spec.compile_parts is None:
         raise TrainError(f"--compile: {spec.name} has no compiled path (ssarnn has)")
     rank, world, device = _start_process(spec, options)
@@ -283,7 +331,7 @@ def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progre
     start_epoch, rows, best = 0, [], math.inf
     if checkpoint is not None:
         start_epoch, rows, best = _restore(checkpoint, run / CHECKPOINT, network, optimizer, generator, averaged,
-                                           options.ema)
+                                           options)
         if rank == 0:
             _rewrite_metrics(run / METRICS, rows)
     model = nn.parallel.DistributedDataParallel(network) if world > 1 else network
@@ -293,16 +341,20 @@ def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progre
                                    "network": weights.state_dict(), "config": asdict(config)}
         if full:
             content.update(optimizer=optimizer.state_dict(), generator=generator.get_state(), metrics=rows,
-                           best=best)
+                           best=best, **_schedule(options))
             if averaged is not None:
                 content.update(ema=averaged.state_dict(), ema_decay=options.ema)
         save_checkpoint(path, content)
 
     for epoch in range(start_epoch + 1, options.epochs + 1):
         began = time.perf_counter()
+        if options.lr_schedule != "constant":  # constant: Adam keeps its rate, a resumed one the checkpoint's
+            for group in optimizer.param_groups:
+                group["lr"] = learning_rate_at(epoch, options)
+        lr = optimizer.param_groups[0]["lr"]
         means = _train_epoch(spec, model, optimizer, generator, train_samples, config, options, device, rank, world,
                              averaged)
-        row: dict[str, float] = {"epoch": epoch, **{f"train_{k}": v for k, v in means.items()}}
+        row: dict[str, float] = {"epoch": epoch, "lr": lr, **{f"train_{k}": v for k, v in means.items()}}
         if valid_samples:
             valid = evaluate(spec, network, valid_samples, config, options.batch_size, device, options.precision)
             row.update({f"valid_{k}": v for k, v in valid.items()})
@@ -328,8 +380,12 @@ def _train(spec: ModelSpec, config: Any, options: TrainOptions, progress: Progre
 
 def _append_metrics(path: Path, row: dict[str, float]) -> None:
     new = not path.exists()
+    fields = list(row)
+    if not new:  # a run resumed from before a column was added keeps its header's columns
+        with path.open(newline="") as handle:
+            fields = next(csv.reader(handle), fields)
     with path.open("a", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(row))
+        writer = csv.DictWriter(handle, fieldnames=fields, extrasaction="ignore", restval="")
         if new:
             writer.writeheader()
         writer.writerow(row)
