@@ -14,7 +14,7 @@ mkdir -p "$WORK"/{logs,snap,eval,runs}
 cd "$WORK"
 log() { echo "$(date -u +%H:%M:%S) $*" | tee -a logs/run.log; }
 
-[ -f data/stack/manifest.json ] || "$DPL" record --task stack --device script --headless --episodes 3 \
+[ -f data/stack/dataset.json ] || "$DPL" record --task stack --device script --headless --episodes 3 \
     --positions A,C,E --out data/stack > logs/record.log 2>&1
 
 last_epoch() { tail -n 1 "runs/$1/metrics.csv" 2>/dev/null | cut -d, -f1 | grep -E '^[0-9]+$' || echo 0; }
