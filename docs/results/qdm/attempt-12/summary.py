@@ -39,8 +39,10 @@ def main(root: Path) -> None:
     for (run, epoch, weights), trials in sorted(cells.items()):
         per = collections.Counter(p for (p, _), t in trials.items() if t["success"])
         count = collections.Counter(p for p, _ in trials)
-        failures = collections.Counter(t["failure"] for t in trials.values() if not t["success"])
-        reasons = ", ".join(f"{reason or '?'} {n}" for reason, n in failures.most_common())
+        # the kind only ("knocked over: a cup tipped 97 deg" -> "knocked over"): the numbers split every kind
+        failures = collections.Counter((t["failure"] or "?").split(":")[0] for t in trials.values()
+                                       if not t["success"])
+        reasons = ", ".join(f"{reason} {n}" for reason, n in failures.most_common())
         print(f"| {run} | {epoch} | {weights} | " + " | ".join(f"{per[p]}/{count[p]}" for p in positions)
               + f" | **{sum(per.values())}/{len(trials)}** | {reasons} |")
     print()
