@@ -17,7 +17,7 @@ from __future__ import annotations
 import csv
 import io
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,8 +56,7 @@ class Cell:
     @property
     def failures(self) -> str:
         """The failed trials' kinds of failure with their counts, most common first ("" when none failed)."""
-        kinds = Counter(r.failure.split(":")[0] or "no reason given" for r in self.results if not r.success)
-        return ", ".join(f"{kind} {count}" for kind, count in kinds.most_common())
+        return failure_counts(r.failure for r in self.results if not r.success)
 
     @property
     def task_time_s(self) -> float | None:
@@ -71,6 +70,12 @@ class Cell:
     @property
     def arrival_lead_s(self) -> float | None:
         return self.mean([r.arrival_lead_s for r in self.results])
+
+
+def failure_counts(reasons: Iterable[str]) -> str:
+    """Failure reasons counted by kind, the words before the ":" ("knocked over 3, ..."), most common first."""
+    kinds = Counter(reason.split(":")[0] or "no reason given" for reason in reasons)
+    return ", ".join(f"{kind} {count}" for kind, count in kinds.most_common())
 
 
 def row_of(result: TrialResult) -> str:

@@ -2,6 +2,8 @@
 
     python docs/results/qdm/attempt-12/summary.py WORK/eval   # reads each NAME-eN-WEIGHTS/trials.json
 
+The trials of the snapshots measured are committed beside it: `summary.py trials` gives summary.md.
+
 Agreement is per trial (same position and seed): the share of the 50 trials that two snapshots of the
 same run and weights decide the same way, beside the difference of their success counts. Attempt 11's
 complaint was not the counts alone but which positions a snapshot got right.
@@ -15,6 +17,8 @@ import json
 import re
 import sys
 from pathlib import Path
+
+from train.eval.table import failure_counts
 
 NAME = re.compile(r"(?P<run>[a-z]+)-e(?P<epoch>\d+)-(?P<weights>[a-z]+)$")
 
@@ -39,10 +43,7 @@ def main(root: Path) -> None:
     for (run, epoch, weights), trials in sorted(cells.items()):
         per = collections.Counter(p for (p, _), t in trials.items() if t["success"])
         count = collections.Counter(p for p, _ in trials)
-        # the kind only ("knocked over: a cup tipped 97 deg" -> "knocked over"): the numbers split every kind
-        failures = collections.Counter((t["failure"] or "?").split(":")[0] for t in trials.values()
-                                       if not t["success"])
-        reasons = ", ".join(f"{reason} {n}" for reason, n in failures.most_common())
+        reasons = failure_counts(t["failure"] for t in trials.values() if not t["success"])
         print(f"| {run} | {epoch} | {weights} | " + " | ".join(f"{per[p]}/{count[p]}" for p in positions)
               + f" | **{sum(per.values())}/{len(trials)}** | {reasons} |")
     print()
