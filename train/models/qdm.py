@@ -95,8 +95,8 @@ class PointEncoder(nn.Module):
     def __init__(self, points: int, temperature: float) -> None:
         super().__init__()
         self.convs = nn.Sequential(
-            nn.Conv2d(3, 16, 3), nn.LeakyReLU(),
-            nn.Conv2d(16, 32, 3), nn.LeakyReLU(),
+            nn.Conv2d(3, 16, 3), nn.LeakyReLU(inplace=True),  # in place: the backward needs the conv's input only
+            nn.Conv2d(16, 32, 3), nn.LeakyReLU(inplace=True),
             nn.Conv2d(32, points, 3),
         )
         self.softmax = SpatialSoftmax(temperature)
@@ -113,8 +113,8 @@ class HeatmapDecoder(nn.Module):
         self.points = points
         self.heatmap = InverseSpatialSoftmax(*size, sigma)
         self.convs = nn.Sequential(
-            nn.Conv2d(points, 16, 3, padding=1), nn.LeakyReLU(),
-            nn.Conv2d(16, 16, 3, padding=1), nn.LeakyReLU(),
+            nn.Conv2d(points, 16, 3, padding=1), nn.LeakyReLU(inplace=True),
+            nn.Conv2d(16, 16, 3, padding=1), nn.LeakyReLU(inplace=True),
             nn.Conv2d(16, 1, 3, padding=1),
         )
         self.background = nn.Parameter(torch.zeros(size[0] * size[1]))  # what never moves costs no point
