@@ -13,8 +13,14 @@ DPL=${DPL:-dpl}
 EPOCHS=10000
 SNAPSHOTS="4000 5000 8000 8500 9000 9500 10000"
 NAME=cosine
+HERE=$(dirname "$(realpath "$0")")
 mkdir -p "$WORK"/{logs,snap,eval,runs}
 cd "$WORK"
+# A session ends before the run does and its machine may go with it: the checkpoint committed beside this
+# script (resume/) lets a fresh machine go on from there instead of from epoch 0.
+if [ ! -f "runs/$NAME/checkpoint.pt" ] && [ -f "$HERE/resume/checkpoint.pt" ]; then
+    mkdir -p "runs/$NAME" && cp "$HERE"/resume/{checkpoint.pt,config.json,normalization.json} "runs/$NAME"/
+fi
 log() { echo "$(date -u +%H:%M:%S) $*" | tee -a logs/run.log; }
 
 [ -f data/stack/dataset.json ] || "$DPL" record --task stack --device script --headless --episodes 3 \
