@@ -17,9 +17,10 @@ HERE=$(dirname "$(realpath "$0")")
 mkdir -p "$WORK"/{logs,snap,eval,runs}
 cd "$WORK"
 # A session ends before the run does and its machine may go with it: the checkpoint committed beside this
-# script (resume/) lets a fresh machine go on from there instead of from epoch 0.
+# script (resume/) lets a fresh machine go on from there instead of from epoch 0. ema.pt comes with it, as
+# the trainer writes it only at the next checkpoint and a snapshot taken before that would lack it.
 if [ ! -f "runs/$NAME/checkpoint.pt" ] && [ -f "$HERE/resume/checkpoint.pt" ]; then
-    mkdir -p "runs/$NAME" && cp "$HERE"/resume/{checkpoint.pt,config.json,normalization.json} "runs/$NAME"/
+    mkdir -p "runs/$NAME" && cp "$HERE"/resume/{checkpoint.pt,ema.pt,config.json,normalization.json} "runs/$NAME"/
 fi
 log() { echo "$(date -u +%H:%M:%S) $*" | tee -a logs/run.log; }
 
