@@ -9,8 +9,7 @@ epoch to epoch; the thick line is its median over 50 epochs.
 
 from __future__ import annotations
 
-import csv
-import statistics
+import runpy
 from pathlib import Path
 
 import matplotlib
@@ -23,16 +22,9 @@ RUNS = {"attempt 13: cosine over 10,000": (HERE / "metrics-cosine.csv", "tab:gre
         "attempt 12: constant": (HERE.parent / "attempt-12" / "metrics-constant.csv", "tab:blue"),
         "attempt 12: cosine over 2000": (HERE.parent / "attempt-12" / "metrics-cosine.csv", "tab:orange")}
 WINDOW = 50
-
-
-def read(path: Path) -> dict[str, list[float]]:
-    with path.open(newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    return {key: [float(r[key]) for r in rows] for key in ("epoch", "lr", "train_pose_error")}
-
-
-def running_median(values: list[float], window: int) -> list[float]:
-    return [statistics.median(values[max(0, i - window + 1):i + 1]) for i in range(len(values))]
+# attempt 12's reader and running median, not a copy of them (its folder's name is no module's name)
+_ATTEMPT_12 = runpy.run_path(str(HERE.parent / "attempt-12" / "curves.py"))
+read, running_median = _ATTEMPT_12["read"], _ATTEMPT_12["running_median"]
 
 
 def main() -> None:
