@@ -130,10 +130,25 @@ def test_a_hand_trained_run_must_have_the_plans_batch_size(tmp_path: Path):
 
 def test_the_qdm_ablations_each_change_one_flag_of_the_models_recipe():
     model, *ablations = reproduce_qdm.RUNS
-    assert model.config["sigma_bins"] == 500.0 and model.config["pose_noise"] > 0  # attempt 6's, not the defaults
+    assert model.config["sigma_bins"] == 500.0 and model.config["pose_noise"] > 0  # attempt 13's, not the defaults
+    assert model.config["shift_m"] == 0.1 and model.lr_schedule == "cosine"
     for plan in ablations:
         changed = {k for k in model.config if plan.config.get(k, model.config[k]) != model.config[k]}
         assert len(changed) == 1 and plan.batch_size == model.batch_size == 1, plan.name
+        assert plan.lr_schedule == model.lr_schedule, plan.name
+
+
+def test_a_hand_trained_run_must_have_the_plans_learning_rate_schedule(tmp_path: Path):
+    plan = RunPlan("qdm", "qdm", {"horizon": 3}, 10_000, lr_schedule="cosine")
+    options = ReproduceOptions(out=tmp_path, no_train=True)
+    run = tmp_path / "runs" / "qdm"
+    _hand_trained(run, {"horizon": 3})  # no lr_schedule stored: a run from before schedules, at a constant rate
+    with pytest.raises(EvalError, match="lr_schedule = 'constant', but qdm needs 'cosine'"):
+        train_run(plan, tmp_path, options, 0, lambda _: None, lambda run, resume: None)
+    write_run_files(run, "qdm", {"horizon": 3}, {"epochs": 10_000, "lr_schedule": "cosine"}, {})
+    assert train_run(plan, tmp_path, options, 0, lambda _: None, lambda run, resume: None) == run
+    (run / "metrics.csv").write_text("epoch,train_loss\n1,8.0\n")
+    assert "| qdm | horizon=3, lr_schedule=cosine | 1 |" in training_table([plan], {"qdm": run}, None)
 
 
 def test_resume_continues_a_checkpointed_run_and_refuses_one_without_a_checkpoint(tmp_path: Path):

@@ -78,6 +78,7 @@ class RunPlan:
     config: dict[str, Any]
     paper_epochs: int | None  # None: fitted in closed form (ProMP)
     batch_size: int | None = None  # None: the model's default
+    lr_schedule: str = "constant"  # `dpl train --lr-schedule`
 
 
 @dataclass(frozen=True)
@@ -157,9 +158,14 @@ def check_run(run: Path, plan: RunPlan) -> None:
         if stored["config"].get(key) != value:
             raise EvalError(f"{run / 'config.json'}: {key} = {stored['config'].get(key)!r}, but {plan.name} "
                             f"needs {value!r}")
-    batch_size = (stored.get("training") or {}).get("batch_size")
+    training = stored.get("training") or {}
+    batch_size = training.get("batch_size")
     if plan.batch_size is not None and batch_size != plan.batch_size:
         raise EvalError(f"{run / 'config.json'}: batch_size = {batch_size!r}, but {plan.name} needs {plan.batch_size}")
+    schedule = training.get("lr_schedule", "constant")  # runs from before schedules had a constant rate
+    if schedule != plan.lr_schedule:
+        raise EvalError(f"{run / 'config.json'}: lr_schedule = {schedule!r}, but {plan.name} needs "
+                        f"{plan.lr_schedule!r}")
 
 
 def train_run(plan: RunPlan, data: Path, options: ReproduceOptions, epochs: int, say: Say,
@@ -186,7 +192,7 @@ def train_run(plan: RunPlan, data: Path, options: ReproduceOptions, epochs: int,
         from train.cli import run_training
 
         run_training(plan.model, dict(plan.config), data, epochs, False, run, resume, plan.batch_size, None, 0,
-                     min(epochs, 50), "auto")
+                     min(epochs, 50), "auto", lr_schedule=plan.lr_schedule)
     return run
 
 

@@ -47,20 +47,23 @@ QUICK_EPOCHS = 10
 QUICK_POSITIONS = ("C", "D")  # one trained, one untrained
 SLOW, FAST, FAST_FPS = 10.0, 70.0, 35.0  # [Hz], [Hz], camera [fps]: paper 000, Sec. IV-B
 
-# The paper's model as it stacked best here (attempt 6, docs/results/qdm: A, C and E in 30 of 30 trials at 10,000
-# epochs): noise on the input pose against the copycat shortcut, the points drawn back into the frame, the paper's
-# sigma as a fraction of the range (500 of 2000 bins) read by the fit, one episode per Adam step. With the paper's
-# values alone (the defaults of `dpl train qdm`) it copied its pose history and failed every trial. Each ablation
-# changes one flag of it.
-RECIPE = {"pose_noise": 0.02, "image_weight": 10.0, "sigma_bins": 500.0, "decode": "fit"}
+# The paper's model as it stacked best here (attempt 13, docs/results/qdm: 41-50 of 50 over A-E in each of ten
+# snapshots from 8000 to 10,000 epochs, 50/50 at 10,000, fed its own pose): noise on the input pose against the
+# copycat shortcut, the points drawn back into the frame, the paper's sigma as a fraction of the range (500 of
+# 2000 bins) read by the fit, each episode shifted along y by up to 10 cm, one episode per Adam step, and Adam's
+# rate annealed to 0 over the run (at a constant rate attempt 11's snapshots swung between 0 and 39 of 50). With
+# the paper's values alone (the defaults of `dpl train qdm`) it copied its pose history and failed every trial.
+# Each ablation changes one flag of it. Every run is judged by its weights at the last epoch, as attempt 13 was.
+RECIPE = {"pose_noise": 0.02, "image_weight": 10.0, "sigma_bins": 500.0, "decode": "fit", "shift_m": 0.1}
 RECIPE_BATCH = 1
-RUNS = (RunPlan("qdm", "qdm", {**RECIPE, "hierarchy": True, "softmax": True, "horizon": 3}, PAPER_EPOCHS, RECIPE_BATCH),
-        RunPlan("qdm-no-hierarchy", "qdm", {**RECIPE, "hierarchy": False}, PAPER_EPOCHS, RECIPE_BATCH),
-        RunPlan("qdm-no-softmax", "qdm", {**RECIPE, "softmax": False}, PAPER_EPOCHS, RECIPE_BATCH),
-        RunPlan("qdm-horizon1", "qdm", {**RECIPE, "horizon": 1}, PAPER_EPOCHS, RECIPE_BATCH))
+SCHEDULE = "cosine"
+RUNS = tuple(RunPlan(name, "qdm", {**RECIPE, **change}, PAPER_EPOCHS, RECIPE_BATCH, SCHEDULE) for name, change in (
+    ("qdm", {"hierarchy": True, "softmax": True, "horizon": 3}), ("qdm-no-hierarchy", {"hierarchy": False}),
+    ("qdm-no-softmax", {"softmax": False}), ("qdm-horizon1", {"horizon": 1})))
 ENSEMBLE = "qdm+ensemble"  # ACT-style temporal ensembling of the paper's model (Table I's ACT columns)
 # Ours, not the paper's: fed its own last predicted pose instead of the measured one, which trails the commands at
-# 70 Hz, and stopped at the demonstration's length (docs/results/qdm/attempt-11, "After the run": 10-39/50 there).
+# 70 Hz, and stopped at the demonstration's length (docs/results/qdm/attempt-13: 50/50 there, 11/50 fed the
+# measured pose).
 OWN_POSE = "qdm+input-ratio-0"
 UNSEEN = ("lighting", "perturb", "noise", "obstacle")  # Fig. 3 (C)-(E) and the obstacle: no numbers in the paper
 
@@ -98,9 +101,9 @@ visual noise, obstacle) are shown in Fig. 3 without success rates."""
 
 
 def recipes(runs: dict[str, Path], data: Path) -> dict[str, ControllerRecipe]:
-    named = {name: ControllerRecipe(run=run, model="qdm", label=name) for name, run in runs.items()}
-    named[ENSEMBLE] = ControllerRecipe(run=runs["qdm"], model="qdm", ensemble=True, label=ENSEMBLE)
-    named[OWN_POSE] = ControllerRecipe(run=runs["qdm"], model="qdm", input_ratio=0.0)
+    named = {name: ControllerRecipe(run=run, model="qdm", weights="last", label=name) for name, run in runs.items()}
+    named[ENSEMBLE] = ControllerRecipe(run=runs["qdm"], model="qdm", ensemble=True, weights="last", label=ENSEMBLE)
+    named[OWN_POSE] = ControllerRecipe(run=runs["qdm"], model="qdm", weights="last", input_ratio=0.0)
     return {**named, **reference_recipes(data)}
 
 

@@ -88,7 +88,8 @@ def training_table(plans: Sequence[RunPlan], runs: dict[str, Path], asked: int |
     for plan in plans:
         summary = run_summary(runs[plan.name])
         batch = {} if plan.batch_size is None else {"batch_size": plan.batch_size}
-        flags = ", ".join(f"{k}={v}" for k, v in {**plan.config, **batch}.items()) or "the paper's"
+        schedule = {} if plan.lr_schedule == "constant" else {"lr_schedule": plan.lr_schedule}
+        flags = ", ".join(f"{k}={v}" for k, v in {**plan.config, **batch, **schedule}.items()) or "the paper's"
         loss = "–" if summary.last_loss is None else f"{summary.last_loss:.4g}"
         shown = "–" if plan.paper_epochs is None else asked or "– (as they stand)"  # ProMP has no epochs
         reached = "fitted (closed form)" if plan.paper_epochs is None else summary.epochs
