@@ -2,69 +2,20 @@
 # Attempt 12 end to end, resumable:   bash docs/results/qdm/attempt-12/run.sh WORK
 #
 # Records the data once, trains the two runs side by side (resuming what a lost machine left), keeps the
-# snapshots fixed in advance (1750 and 2000 epochs) and evaluates each, raw and averaged, in 50 trials.
-# Every step skips what it finds done, so after a lost machine the same command goes on where it stopped
-# (a run resumes from its last checkpoint, a snapshot already passed is lost and said so in the log).
+# snapshots fixed in advance (1750 and 2000 epochs) and evaluates each, raw and averaged, in 50 trials
+# (the steps: ../driver.sh).
 set -euo pipefail
 WORK=$(realpath "$1")
-DPL=${DPL:-dpl}
 EPOCHS=2000
 SNAPSHOTS="1750 2000"
-mkdir -p "$WORK"/{logs,snap,eval,runs}
-cd "$WORK"
-log() { echo "$(date -u +%H:%M:%S) $*" | tee -a logs/run.log; }
+LOG=run.log
+HERE=$(dirname "$(realpath "$0")")
+mkdir -p "$WORK" && cd "$WORK"
+source "$HERE/../driver.sh"
 
-[ -f data/stack/dataset.json ] || "$DPL" record --task stack --device script --headless --episodes 3 \
-    --positions A,C,E --out data/stack > logs/record.log 2>&1
-
-last_epoch() { tail -n 1 "runs/$1/metrics.csv" 2>/dev/null | cut -d, -f1 | grep -E '^[0-9]+$' || echo 0; }
-
-snapshot() {  # copy RUN's checkpoint and average as they stand into snap/RUN-eN
-    local name=$1 n=$2 dest="snap/$1-e$2"
-    [ -d "$dest" ] && return
-    mkdir -p "$dest.tmp" && cp "runs/$name"/*.pt "runs/$name"/*.json "$dest.tmp"/ && mv "$dest.tmp" "$dest"
-    log "snapshot $dest"
-}
-
-watch_snapshots() {  # checkpoint n is complete once epoch n+1 has begun: the trainer saves before it goes on
-    local name=$1 n
-    for n in $SNAPSHOTS; do
-        [ "$n" -lt "$EPOCHS" ] || continue
-        while [ ! -d "snap/$name-e$n" ]; do
-            local at; at=$(last_epoch "$name")
-            if [ "$at" -gt "$n" ] && [ "$at" -gt $((n + 250)) ]; then log "missed snapshot $name-e$n"; break; fi
-            if [ "$at" -gt "$n" ]; then snapshot "$name" "$n"; fi
-            sleep 15
-        done
-    done
-}
-
-train() {  # train NAME [FLAGS]: to the end, then the last snapshot
-    local name=$1; shift
-    [ -d "snap/$name-e$EPOCHS" ] && return
-    local resume=(); [ -f "runs/$name/checkpoint.pt" ] && resume=(--resume)
-    log "train $name ${resume[*]} $*"
-    "$DPL" train qdm --data data/stack --out "runs/$name" --pose-noise 0.02 --batch-size 1 --image-weight 10 \
-        --image-decoder heatmap --sigma-bins 500 --shift 0.1 --decode fit --epochs "$EPOCHS" --threads 1 \
-        --ema 0.999 --checkpoint-every 250 "${resume[@]}" "$@" >> "logs/train-$name.log" 2>&1
-    snapshot "$name" "$EPOCHS"
-}
-
-train constant & watch_snapshots constant &
-train cosine --lr-schedule cosine & watch_snapshots cosine &
+record_stack
+train constant 1 & watch_snapshots constant &
+train cosine 1 --lr-schedule cosine & watch_snapshots cosine &
 wait
-
-# The final snapshots first, so that a lost machine costs the least important trials.
-for n in $(echo "$SNAPSHOTS" | tr ' ' '\n' | sort -rn); do
-    for name in cosine constant; do
-        for weights in ema last; do
-            out="eval/$name-e$n-$weights"
-            [ -f "$out/done" ] || [ ! -d "snap/$name-e$n" ] && continue
-            log "eval $out"
-            "$DPL" eval "snap/$name-e$n" --weights "$weights" --trials 10 --command-hz 70 --camera-fps 35 \
-                --input-ratio 0 --hold-after-demo --workers 2 --out "$out" > "logs/eval-$name-e$n-$weights.log" 2>&1
-            touch "$out/done"
-        done
-    done
-done
+evaluate cosine constant
 log "all done"
