@@ -53,19 +53,22 @@ train() {  # train NAME THREADS [FLAGS]: attempt 11's recipe with FLAGS, to EPOC
     snapshot "$name" "$EPOCHS"
 }
 
-evaluate() {  # evaluate NAME...: every snapshot taken, raw and averaged, 50 trials each, at 70 Hz fed its own pose
+evaluate_cell() {  # evaluate_cell NAME EPOCH WEIGHTS: 50 trials at 70 Hz fed its own pose, unless done
+    # WORKERS (default 2) changes the wall time only: every trial runs alone on one thread, from its own seed.
+    local name=$1 n=$2 weights=$3 out="eval/$1-e$2-$3"
+    [ -f "$out/done" ] || [ ! -d "snap/$name-e$n" ] && return
+    log "eval $out"
+    "$DPL" eval "snap/$name-e$n" --weights "$weights" --trials 10 --command-hz 70 --camera-fps 35 \
+        --input-ratio 0 --hold-after-demo --workers "${WORKERS:-2}" --out "$out" > "logs/eval-$name-e$n-$weights.log" 2>&1
+    touch "$out/done"
+}
+
+evaluate() {  # evaluate NAME...: every snapshot taken, raw and averaged
     # The final snapshots first, so that a lost machine costs the least important trials.
-    local n name weights out
+    local n name weights
     for n in $(echo "$SNAPSHOTS" | tr ' ' '\n' | sort -rn); do
         for name in "$@"; do
-            for weights in ema last; do
-                out="eval/$name-e$n-$weights"
-                [ -f "$out/done" ] || [ ! -d "snap/$name-e$n" ] && continue
-                log "eval $out"
-                "$DPL" eval "snap/$name-e$n" --weights "$weights" --trials 10 --command-hz 70 --camera-fps 35 \
-                    --input-ratio 0 --hold-after-demo --workers 2 --out "$out" > "logs/eval-$name-e$n-$weights.log" 2>&1
-                touch "$out/done"
-            done
+            for weights in ema last; do evaluate_cell "$name" "$n" "$weights"; done
         done
     done
 }
